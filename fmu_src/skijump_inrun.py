@@ -1,0 +1,161 @@
+"""pythonfmu adapter: the FMI 2.0 Co-Simulation face of :class:`skijump_fmu.InrunModel`.
+
+The class name is the FMU's model identifier (``skijump_inrun``). The adapter holds a core model
+and maps FMI variables onto it; it contains no physics. Every variable is registered from the
+variable table :data:`skijump_fmu.interface.VARIABLES`, in table order, so value references are
+the table's row indices.
+
+Error handling (see ``FMI_NOTES.md``): no exception may leave a callback, because pythonfmu turns
+it into fmi2Fatal. Failures are logged with ``Fmi2Status.error`` and signalled by returning False
+(``exit_initialization_mode`` -> fmi2Error, ``do_step`` -> fmi2Discard) with the state unchanged.
+
+FMU state: ``_get_fmu_state``/``_set_fmu_state`` save and restore the *whole* core state
+(:meth:`InrunModel.get_state`), and the serialised form is a pickle of it.
+"""
+
+from __future__ import annotations
+
+import copy
+import pickle
+
+from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
+from pythonfmu.enums import Fmi2Status
+from pythonfmu.default_experiment import DefaultExperiment
+
+from skijump_fmu import InputError, InrunModel, ParameterError
+from skijump_fmu.interface import VARIABLES
+
+_TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
+_STATE_FORMAT = "skijump_inrun-state-1"
+
+
+class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model identifier
+    """FMI 2.0 Co-Simulation slave for the ski-jump in-run model (no physics here)."""
+
+    author = "skijump_inrun developers"
+    license = "MIT"
+    description = (
+        "Ski-jump in-run dynamics after Ettema, Braten & Bobbert (2005): a 4-segment athlete with "
+        "skis riding a straight-transition-table in-run, with drag, lift, snow friction and joint moments."
+    )
+    default_experiment = DefaultExperiment(start_time=0.0, stop_time=12.0, step_size=0.001)
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.model = InrunModel()
+        self.initialized = False
+        self.start_time = 0.0
+        self._out = {v.name: v.start if v.start is not None else _zero(v.kind) for v in VARIABLES}
+        for var in VARIABLES:
+            self.register_variable(self._make_variable(var))
+
+    # --- registration -------------------------------------------------------------------------
+    def _make_variable(self, var):
+        kwargs = dict(
+            causality=Fmi2Causality[var.causality],
+            variability=Fmi2Variability[var.variability],
+            description=var.description,
+        )
+        name = var.name
+        # The core's dicts are looked up on every access: set_state may replace them.
+        if var.causality == "parameter":
+
+            def getter(name=name):
+                return self.model.parameters[name]
+
+            def setter(value, name=name):
+                if self.initialized:
+                    self.log(f"parameter {name} is fixed: setting it after initialisation is ignored",
+                             Fmi2Status.warning, "logStatusWarning")
+                    return
+                self.model.parameters[name] = value
+
+        elif var.causality == "input":
+
+            def getter(name=name):
+                return self.model.inputs[name]
+
+            def setter(value, name=name):
+                self.model.inputs[name] = value
+
+        else:  # output or calculatedParameter: the outputs cached after the last step
+
+            def getter(name=name):
+                return self._out[name]
+
+            setter = None
+        return _TYPES[var.kind](name, getter=getter, setter=setter, **kwargs)
+
+    # --- FMI callbacks ------------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self.start_time = float(start_time or 0.0)
+
+    def exit_initialization_mode(self):
+        try:
+            self.model.initialize()
+            self._out = self.model.outputs()
+        except ParameterError as err:
+            self._error(f"invalid parameter: {err}")
+            return False
+        except Exception as err:  # noqa: BLE001 - nothing may escape a callback
+            self._error(f"initialisation failed: {type(err).__name__}: {err}")
+            return False
+        self.initialized = True
+        return True
+
+    def do_step(self, current_time, step_size):
+        if not self.initialized:
+            self._error("do_step called before a successful initialisation")
+            return False
+        try:
+            self.model.advance(current_time + step_size - self.start_time)
+            self._out = self.model.outputs()
+        except InputError as err:
+            self._error(f"step from t = {current_time!r} s rejected, state unchanged: {err}")
+            return False
+        except Exception as err:  # noqa: BLE001 - nothing may escape a callback
+            self._error(f"step from t = {current_time!r} s failed: {type(err).__name__}: {err}")
+            return False
+        return True
+
+    # --- FMU state: the whole core state, not just the registered variables ----------------------
+    def _get_fmu_state(self):
+        return {
+            "format": _STATE_FORMAT,
+            "model": self.model.get_state(),
+            "outputs": dict(self._out),
+            "initialized": self.initialized,
+            "start_time": self.start_time,
+        }
+
+    def _set_fmu_state(self, state):
+        if not isinstance(state, dict) or state.get("format") != _STATE_FORMAT:
+            self._error("not a skijump_inrun FMU state; state unchanged")
+            return
+        try:
+            self.model.set_state(copy.deepcopy(state["model"]))
+        except Exception as err:  # noqa: BLE001 - nothing may escape a callback
+            self._error(f"could not restore the FMU state: {type(err).__name__}: {err}")
+            return
+        self._out = dict(state["outputs"])
+        self.initialized = state["initialized"]
+        self.start_time = state["start_time"]
+
+    @staticmethod
+    def _fmu_state_to_bytes(state):
+        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data):
+        try:
+            return pickle.loads(bytes(data))  # noqa: S301 - only states this FMU serialised
+        except Exception:  # noqa: BLE001 - rejected by _set_fmu_state with a logged error
+            return None
+
+    def _error(self, msg):
+        self.log(msg, Fmi2Status.error, "logStatusError")
+
+
+def _zero(kind):
+    return {"Real": 0.0, "Integer": 0, "Boolean": False}[kind]
+
