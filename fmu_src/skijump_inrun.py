@@ -6,8 +6,12 @@ variable table :data:`skijump_fmu.interface.VARIABLES`, in table order, so value
 the table's row indices.
 
 Error handling (see ``FMI_NOTES.md``): no exception may leave a callback, because pythonfmu turns
-it into fmi2Fatal. Failures are logged with ``Fmi2Status.error`` and signalled by returning False
-(``exit_initialization_mode`` -> fmi2Error, ``do_step`` -> fmi2Discard) with the state unchanged.
+it into fmi2Fatal. Failures are logged with ``Fmi2Status.error`` (category ``logStatusError``)
+and signalled by returning False from ``do_step``, which pythonfmu maps to fmi2Discard, with the
+state unchanged. pythonfmu 0.7.0 ignores the return value of ``exit_initialization_mode``, so
+invalid parameters are reported there by the error-status log message, and the instance then
+refuses every ``do_step`` (fmi2Discard, same message) instead of simulating. Log messages go
+through a printf-style formatter in pythonfmu's C++ layer, so ``%`` is escaped.
 
 FMU state: ``_get_fmu_state``/``_set_fmu_state`` save and restore the *whole* core state
 (:meth:`InrunModel.get_state`), and the serialised form is a pickle of it.
@@ -19,8 +23,8 @@ import copy
 import pickle
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
-from pythonfmu.enums import Fmi2Status
 from pythonfmu.default_experiment import DefaultExperiment
+from pythonfmu.enums import Fmi2Status
 
 from skijump_fmu import InputError, InrunModel, ParameterError
 from skijump_fmu.interface import VARIABLES
@@ -44,6 +48,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
         super().__init__(**kwargs)
         self.model = InrunModel()
         self.initialized = False
+        self.init_error = None  # the message, once initialisation has failed
         self.start_time = 0.0
         self._out = {v.name: v.start if v.start is not None else _zero(v.kind) for v in VARIABLES}
         for var in VARIABLES:
@@ -95,17 +100,18 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self.model.initialize()
             self._out = self.model.outputs()
         except ParameterError as err:
-            self._error(f"invalid parameter: {err}")
-            return False
+            self.init_error = f"initialisation failed: invalid parameter: {err}"
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
-            self._error(f"initialisation failed: {type(err).__name__}: {err}")
+            self.init_error = f"initialisation failed: {type(err).__name__}: {err}"
+        if self.init_error is not None:
+            self._error(self.init_error)
             return False
         self.initialized = True
         return True
 
     def do_step(self, current_time, step_size):
         if not self.initialized:
-            self._error("do_step called before a successful initialisation")
+            self._error(f"do_step refused: {self.init_error or 'the FMU has not been initialised'}")
             return False
         try:
             self.model.advance(current_time + step_size - self.start_time)
@@ -125,6 +131,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             "model": self.model.get_state(),
             "outputs": dict(self._out),
             "initialized": self.initialized,
+            "init_error": self.init_error,
             "start_time": self.start_time,
         }
 
@@ -139,6 +146,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             return
         self._out = dict(state["outputs"])
         self.initialized = state["initialized"]
+        self.init_error = state["init_error"]
         self.start_time = state["start_time"]
 
     @staticmethod
@@ -153,7 +161,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             return None
 
     def _error(self, msg):
-        self.log(msg, Fmi2Status.error, "logStatusError")
+        self.log(msg.replace("%", "%%"), Fmi2Status.error, "logStatusError")
 
 
 def _zero(kind):

@@ -1,0 +1,211 @@
+"""Shared fixtures for the FMU tests (tests/test_fmu_*.py).
+
+The FMU is built once per session by ``build_fmu.py`` into a pytest temporary directory; no test
+writes into the working tree.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL_IDENTIFIER = "skijump_inrun"
+
+# The K120 HRS scenario of the paper (MODEL.md section 8); every other parameter at its default.
+K120_HRS = {"c_d": 0.93, "c_f": 0.08, "start_distance": 70.0}
+STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
+
+
+def build_env() -> dict[str, str]:
+    """Environment for child processes: no bytecode written into the working tree."""
+    env = dict(os.environ)
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+@pytest.fixture(scope="session")
+def fmu_build(tmp_path_factory) -> dict[str, Path]:
+    """Build the FMU and its cross-check artefacts once; return their paths."""
+    out = tmp_path_factory.mktemp("dist")
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(out)],
+                          capture_output=True, text=True, env=build_env(), cwd=out, check=False)
+    if proc.returncode != 0:
+        pytest.fail(f"build_fmu.py failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+    paths = {
+        "dir": out,
+        "fmu": out / f"{MODEL_IDENTIFIER}.fmu",
+        "ref": out / f"{MODEL_IDENTIFIER}_ref.csv",
+        "in": out / f"{MODEL_IDENTIFIER}_in.csv",
+        "opt": out / f"{MODEL_IDENTIFIER}_ref.opt",
+        "stdout": proc.stdout,
+    }
+    for key in ("fmu", "ref", "in", "opt"):
+        assert paths[key].is_file(), f"build_fmu.py did not write {paths[key]}"
+    return paths
+
+
+@pytest.fixture(scope="session")
+def fmu(fmu_build) -> str:
+    """Path of the built FMU."""
+    return str(fmu_build["fmu"])
+
+
+@pytest.fixture(scope="session")
+def model_description(fmu):
+    from fmpy import read_model_description
+
+    return read_model_description(fmu)
+
+
+@pytest.fixture(scope="session")
+def unzipped(fmu, tmp_path_factory) -> str:
+    from fmpy import extract
+
+    return extract(fmu, unzipdir=str(tmp_path_factory.mktemp("unzipped")))
+
+
+class Slave:
+    """A directly driven FMU instance (fmpy FMU2Slave) that records log messages and raw statuses."""
+
+    def __init__(self, model_description, unzipped, name="jumper"):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (
+            FMU2Slave,
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
+        from fmpy.logging import addLoggerProxy
+
+        self.messages: list[tuple[int, str, str]] = []
+
+        def logger(env, instance, status, category, message):
+            self.messages.append((status, (category or b"").decode(), (message or b"").decode()))
+
+        self.callbacks = fmi2CallbackFunctions()
+        self.callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(self.callbacks))
+
+        self.md = model_description
+        self.variables = {v.name: v for v in model_description.modelVariables}
+        self.fmu = FMU2Slave(guid=model_description.guid, unzipDirectory=unzipped,
+                             modelIdentifier=model_description.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu.instantiate(callbacks=self.callbacks, loggingOn=True)
+        self.freed = False
+        self.time = 0.0
+
+    def vr(self, name):
+        return self.variables[name].valueReference
+
+    def set(self, **values):
+        for name, value in values.items():
+            kind = self.variables[name].type
+            if kind == "Real":
+                self.fmu.setReal([self.vr(name)], [float(value)])
+            elif kind == "Integer":
+                self.fmu.setInteger([self.vr(name)], [int(value)])
+            else:
+                self.fmu.setBoolean([self.vr(name)], [bool(value)])
+
+    def get(self, name):
+        kind = self.variables[name].type
+        getter = {"Real": self.fmu.getReal, "Integer": self.fmu.getInteger, "Boolean": self.fmu.getBoolean}[kind]
+        return getter([self.vr(name)])[0]
+
+    def initialize(self, parameters=None) -> int:
+        """setup + enter + set parameters + exit; returns the raw status of exitInitializationMode."""
+        self.fmu.setupExperiment(startTime=0.0)
+        self.fmu.enterInitializationMode()
+        self.set(**(parameters or {}))
+        self.time = 0.0
+        return self.fmu.dll.fmi2ExitInitializationMode(self.fmu.component)
+
+    def do_step(self, step: float) -> int:
+        """One raw fmi2DoStep from self.time; returns the status and advances self.time only on OK."""
+        status = self.fmu.dll.fmi2DoStep(self.fmu.component, ctypes.c_double(self.time), ctypes.c_double(step), 1)
+        if status == 0:
+            self.time += step
+        return status
+
+    def run_to(self, t_end: float, step: float = 1e-3) -> None:
+        """Step on a fixed grid ``k * step`` (as fmpy does) until ``t_end``."""
+        k = round(self.time / step)
+        while self.time < t_end - 1e-12:
+            k += 1
+            h = k * step - self.time
+            status = self.do_step(h)
+            assert status == 0, f"doStep at t = {self.time} returned {STATUS[status]}: {self.messages[-3:]}"
+            self.time = k * step
+
+    def snapshot(self) -> np.ndarray:
+        """Every Real, Integer and Boolean variable's value, as float64 (for bitwise comparison)."""
+        reals = [v.valueReference for v in self.md.modelVariables if v.type == "Real"]
+        ints = [v.valueReference for v in self.md.modelVariables if v.type == "Integer"]
+        bools = [v.valueReference for v in self.md.modelVariables if v.type == "Boolean"]
+        values = list(self.fmu.getReal(reals)) + list(self.fmu.getInteger(ints)) + list(self.fmu.getBoolean(bools))
+        return np.array(values, dtype=np.float64)
+
+    def errors(self) -> list[str]:
+        return [m for status, _, m in self.messages if status == 3]
+
+    def free(self):
+        if not self.freed:
+            self.freed = True
+            try:
+                self.fmu.terminate()
+            except Exception:  # noqa: BLE001 - terminate after a refused step may report an error
+                pass
+            self.fmu.freeInstance()
+
+
+@pytest.fixture
+def make_slave(model_description, unzipped):
+    """Factory of :class:`Slave` instances; every instance is terminated and freed afterwards."""
+    made: list[Slave] = []
+
+    def factory(name="jumper") -> Slave:
+        slave = Slave(model_description, unzipped, name)
+        made.append(slave)
+        return slave
+
+    yield factory
+    for slave in made:
+        slave.free()
+
+
+@pytest.fixture(scope="session")
+def fmpy_k120_1ms(fmu):
+    """fmpy.simulate_fmu of the K120 HRS scenario over the default experiment, 1 ms communication step."""
+    from fmpy import simulate_fmu
+
+    return simulate_fmu(fmu, start_time=0.0, stop_time=12.0, output_interval=1e-3, start_values=K120_HRS)
+
+
+@pytest.fixture(scope="session")
+def core_k120_1ms():
+    """The core's own run of the same scenario and output times."""
+    from skijump_fmu import simulate
+
+    return simulate(parameters=dict(K120_HRS), stop_time=12.0, output_interval=1e-3)
+
+
+def relative_gap(a, b) -> float:
+    """max |a - b| / max(|b|, 1): relative, or absolute where the value is near zero."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    return float(np.max(np.abs(a - b) / np.maximum(np.abs(b), 1.0))) if a.size else 0.0
+
+
+@pytest.fixture(scope="session")
+def gap():
+    return relative_gap
