@@ -1,0 +1,205 @@
+"""The one place where the harness runs the model.
+
+Everything else in :mod:`harness` calls :func:`simulate` and reads the result by
+name. The default backend drives ``dist/skijump_inrun.fmu`` through
+``fmpy.simulate_fmu`` with an explicit start time, stop time, output interval,
+start values and input signal. The ``core`` backend (``skijump_fmu.simulate``,
+same output names and structured-array shape) exists only for developing the
+harness without a built FMU; it is never the default.
+
+One extracted FMU is kept per process (so one FMU per Dask worker): extracting
+and parsing ``modelDescription.xml`` is done once, each case then instantiates,
+simulates and frees an instance.
+"""
+
+from __future__ import annotations
+
+import atexit
+import os
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+FMU_ENV = "SKIJUMP_FMU"
+BACKEND_ENV = "SKIJUMP_HARNESS_BACKEND"
+FMU_NAME = "skijump_inrun.fmu"
+
+
+class SimulationError(RuntimeError):
+    """A simulation failed (invalid parameter, FMU error, ...). The message carries the FMU's log."""
+
+
+class FmuNotFoundError(FileNotFoundError):
+    """No FMU to drive."""
+
+
+@dataclass(frozen=True)
+class VariableInfo:
+    """What the harness needs to know about one model variable (from modelDescription.xml).
+
+    Attributes:
+        name: variable name.
+        kind: ``Real``, ``Integer`` or ``Boolean``.
+        causality: ``parameter``, ``calculatedParameter``, ``input`` or ``output``.
+        start: start value (float/int/bool) or None.
+        unit: unit string, ``""`` if undeclared.
+        min: lowest valid value or None.
+        max: highest valid value or None.
+        description: the model's description.
+    """
+
+    name: str
+    kind: str
+    causality: str
+    start: object
+    unit: str
+    min: float | None
+    max: float | None
+    description: str
+
+    @property
+    def valid_range(self) -> str:
+        low = "-inf" if self.min is None else f"{self.min:g}"
+        high = "inf" if self.max is None else f"{self.max:g}"
+        return f"[{low}, {high}]"
+
+
+def find_fmu(path: str | os.PathLike | None = None) -> Path:
+    """Locate the FMU: ``path``, else ``$SKIJUMP_FMU``, else ``./dist/``, else ``<repo>/dist/``."""
+    candidates = []
+    if path:
+        candidates.append(Path(path))
+    elif os.environ.get(FMU_ENV):
+        candidates.append(Path(os.environ[FMU_ENV]))
+    else:
+        candidates += [Path.cwd() / "dist" / FMU_NAME, Path(__file__).resolve().parent.parent / "dist" / FMU_NAME]
+    for c in candidates:
+        if c.is_file():
+            return c.resolve()
+    raise FmuNotFoundError(
+        f"FMU not found (looked at {', '.join(str(c) for c in candidates)}); build it with `python build_fmu.py` "
+        f"or pass --fmu PATH / set {FMU_ENV}"
+    )
+
+
+def _convert(kind: str, text):
+    if text is None:
+        return None
+    if kind == "Boolean":
+        return str(text).lower() in ("true", "1")
+    if kind == "Integer" or kind == "Enumeration":
+        return int(text)
+    return float(text)
+
+
+class FmuRunner:
+    """An extracted FMU plus its parsed model description, reused for many simulations."""
+
+    def __init__(self, fmu_path: str | os.PathLike):
+        from fmpy import extract, read_model_description
+
+        self.fmu_path = Path(fmu_path).resolve()
+        self.model_description = read_model_description(str(self.fmu_path), validate=False)
+        self.unzipdir = extract(str(self.fmu_path))
+        atexit.register(shutil.rmtree, self.unzipdir, ignore_errors=True)
+        self.variables: dict[str, VariableInfo] = {}
+        for v in self.model_description.modelVariables:
+            unit = v.unit or (v.declaredType.unit if v.declaredType is not None else "") or ""
+            self.variables[v.name] = VariableInfo(
+                v.name, v.type, v.causality, _convert(v.type, v.start), unit,
+                _convert("Real", v.min) if v.min is not None else None,
+                _convert("Real", v.max) if v.max is not None else None,
+                v.description or "",
+            )
+
+    def simulate(self, parameters: dict, stop_time: float, output_interval: float, inputs: np.ndarray | None = None,
+                 start_time: float = 0.0) -> np.ndarray:
+        """Run one co-simulation; return fmpy's structured result (``time`` + every output)."""
+        from fmpy import simulate_fmu
+
+        messages: list[str] = []
+
+        def logger(component, instance_name, status, category, message):
+            text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
+            if status >= 2:  # discard, error, fatal
+                messages.append(text)
+
+        outputs = [n for n, v in self.variables.items() if v.causality == "output"]
+        try:
+            result = simulate_fmu(
+                self.unzipdir,
+                model_description=self.model_description,
+                start_time=float(start_time),
+                stop_time=float(stop_time),
+                output_interval=float(output_interval),
+                start_values=dict(parameters),
+                input=inputs,
+                output=outputs,
+                logger=logger,
+                debug_logging=True,
+            )
+        except Exception as err:  # fmpy raises plain Exception / FMICallException
+            log = "; ".join(dict.fromkeys(messages))
+            raise SimulationError(f"{err}{': ' + log if log else ''}") from err
+        return result
+
+
+_RUNNERS: dict[tuple[str, float], FmuRunner] = {}
+
+
+def get_runner(fmu_path: str | os.PathLike | None = None) -> FmuRunner:
+    """The process-wide runner for this FMU (re-extracted if the file changed)."""
+    path = find_fmu(fmu_path)
+    key = (str(path), path.stat().st_mtime)
+    if key not in _RUNNERS:
+        _RUNNERS.clear()
+        _RUNNERS[key] = FmuRunner(path)
+    return _RUNNERS[key]
+
+
+def backend_name(backend: str | None = None) -> str:
+    """``fmu`` (default) or ``core`` (development only), from the argument or ``$SKIJUMP_HARNESS_BACKEND``."""
+    name = backend or os.environ.get(BACKEND_ENV) or "fmu"
+    if name not in ("fmu", "core"):
+        raise ValueError(f"unknown backend {name!r}; use 'fmu' or 'core'")
+    return name
+
+
+def variables(fmu_path=None, backend: str | None = None) -> dict[str, VariableInfo]:
+    """The model's variables by name, from the FMU's modelDescription.xml (core backend: the core's table)."""
+    if backend_name(backend) == "fmu":
+        return get_runner(fmu_path).variables
+    from skijump_fmu import interface
+
+    return {
+        v.name: VariableInfo(v.name, v.kind, v.causality, v.start, v.unit, v.min, v.max, v.description)
+        for v in interface.VARIABLES
+    }
+
+
+def simulate(parameters: dict, stop_time: float, output_interval: float, inputs: np.ndarray | None = None,
+             fmu_path=None, backend: str | None = None) -> np.ndarray:
+    """Simulate from t = 0 to ``stop_time``; return a structured array read by name.
+
+    Args:
+        parameters: FMU parameter start values by name (interface units: m, deg, kg, ...).
+        stop_time: end of the simulation, s.
+        output_interval: communication step and sampling interval, s.
+        inputs: None or a structured array with ``time`` (s) first and some input columns (m/s, N.m).
+        fmu_path: FMU file (default: :func:`find_fmu`).
+        backend: ``fmu`` (default) or ``core`` (development only).
+
+    Raises:
+        SimulationError: the model rejected the parameters/inputs or failed.
+    """
+    if backend_name(backend) == "fmu":
+        return get_runner(fmu_path).simulate(parameters, stop_time, output_interval, inputs)
+    import skijump_fmu
+
+    try:
+        return skijump_fmu.simulate(parameters=dict(parameters), stop_time=stop_time,
+                                    output_interval=output_interval, inputs=inputs)
+    except ValueError as err:
+        raise SimulationError(str(err)) from err

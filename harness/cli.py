@@ -1,0 +1,242 @@
+"""Command line: ``python -m harness {list,validate,run,sweep,example} ...`` (also the ``skijump-harness`` script)."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+from harness import backend
+from harness.analysis import results_table
+from harness.scenario import ScenarioError, load, shipped_names
+
+DEFAULT_SCENARIO = "k120-hrs"
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--fmu", help="FMU file (default: $SKIJUMP_FMU, else ./dist/skijump_inrun.fmu)")
+    p.add_argument("--backend", choices=("fmu", "core"), default=None,
+                   help="fmu (default): drive the FMU through fmpy; core: skijump_fmu.simulate (development only)")
+
+
+def _parse_set(items):
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ScenarioError(f"--set {item}", "expected name=value")
+        try:
+            out[name.strip()] = float(value)
+        except ValueError as err:
+            raise ScenarioError(f"--set {item}", "value must be a number") from err
+    return out
+
+
+def _load(name, args):
+    try:
+        variables = backend.variables(args.fmu, args.backend)
+    except backend.FmuNotFoundError:
+        raise
+    sc = load(name, variables)
+    sets = _parse_set(getattr(args, "set", None))
+    if sets:
+        params = {k: v for k, v in sets.items() if variables.get(k) and variables[k].causality == "parameter"}
+        inputs = {k: v for k, v in sets.items() if variables.get(k) and variables[k].causality == "input"}
+        unknown = set(sets) - set(params) - set(inputs)
+        if unknown:
+            raise ScenarioError(f"--set {sorted(unknown)[0]}", "not an FMU parameter or input")
+        for k in params:
+            if variables[k].kind in ("Integer", "Boolean"):
+                params[k] = int(params[k])
+        sc = sc.with_overrides(params, inputs)
+    sim = {k: getattr(args, k) for k in ("stop_time", "output_interval") if getattr(args, k, None) is not None}
+    return sc.with_overrides(**sim) if sim else sc
+
+
+def cmd_list(args) -> int:
+    for name in shipped_names():
+        sc = load(name)
+        print(f"{name:28s} {sc.description}")
+    return 0
+
+
+def cmd_validate(args) -> int:
+    variables = backend.variables(args.fmu, args.backend)
+    for f in args.scenario:
+        sc = load(f, variables)
+        print(f"{f}: OK ({sc.name}: {len(sc.parameters)} parameters, {len(sc.inputs)} inputs, "
+              f"stop_time {sc.stop_time:g} s, output_interval {sc.output_interval:g} s)")
+    return 0
+
+
+def cmd_run(args) -> int:
+    from harness import figures
+    from harness.run import atomic_write_text, dumps, run, write_outputs, write_result_csv
+
+    sc = _load(args.scenario, args)
+    outdir = Path(args.out or Path("results") / sc.name)
+    extra = {}
+    if args.target_takeoff_speed is not None:
+        from harness.solve import solve_start_distance
+
+        t0 = time.perf_counter()
+        sol = solve_start_distance(sc, args.target_takeoff_speed, fmu_path=args.fmu, backend_name=args.backend)
+        print(f"release distance for take-off speed {args.target_takeoff_speed:g} m/s: {sol.start_distance:.3f} m "
+              f"before E1 (gives {sol.takeoff_speed:.4f} m/s; {sol.evaluations} simulations, "
+              f"{time.perf_counter() - t0:.1f} s)")
+        sc = sc.with_overrides({"start_distance": sol.start_distance})
+        extra["solve"] = {"target_takeoff_speed": args.target_takeoff_speed, "start_distance": sol.start_distance,
+                          "takeoff_speed": sol.takeoff_speed, "evaluations": sol.evaluations,
+                          "history": sol.history}
+    t0 = time.perf_counter()
+    rr = run(sc, args.fmu, args.backend)
+    elapsed = time.perf_counter() - t0
+    runs = [rr]
+    for other in args.compare or []:
+        runs.append(run(_load(other, args), args.fmu, args.backend))
+    doc = write_outputs(rr, outdir, {**extra, "elapsed_s": elapsed})
+    if len(runs) > 1:
+        for r in runs[1:]:
+            write_result_csv(r.result, outdir / f"{r.scenario.name}.csv")
+        doc["compare"] = {r.scenario.name: {"summary": r.summary, "paper": r.scenario.paper,
+                                            "scenario": r.scenario.to_dict()} for r in runs[1:]}
+        atomic_write_text(outdir / "summary.json", dumps(doc))
+    print(f"{sc.name}: {sc.description}")
+    print(results_table([(r.scenario.name, r.summary, r.scenario.paper) for r in runs]))
+    if not rr.summary["took_off"]:
+        print(f"warning: no take-off before stop_time = {sc.stop_time:g} s", file=sys.stderr)
+    if not args.no_figures:
+        formats = ("png", "svg") if args.svg else ("png",)
+        figures.all_figures(sc.name, rr.result, sc.parameters, outdir, formats, gif=not args.no_gif)
+        if len(runs) > 1:
+            pairs = [(r.scenario.name, r.result) for r in runs]
+            figures.save(figures.figure3(pairs), outdir, "fig3_compare", formats)
+            figures.save(figures.figure4(pairs), outdir, "fig4_compare", formats)
+            figures.save(figures.figure_rates(pairs), outdir, "fig_moment_rates_compare", formats)
+    print(f"wrote {outdir}/ ({sc.name}.csv, summary.json{', figures' if not args.no_figures else ''}); "
+          f"simulation {elapsed:.2f} s")
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from harness.sweep import make_cases, parse_grid, parse_ranges, run_sweep
+
+    sc = _load(args.scenario, args)
+    grid, ranges = parse_grid(args.grid), parse_ranges(args.range)
+    if args.random and not ranges:
+        raise SystemExit("sweep: --random N needs at least one --range name=lo:hi")
+    if not grid and not ranges:
+        raise SystemExit("sweep: give --grid name=a:b:n and/or --random N --range name=lo:hi")
+    cases = make_cases(grid, ranges, args.random, args.seed)
+    outdir = Path(args.out or Path("results") / f"sweep-{sc.name}")
+    print(f"sweep of {sc.name}: {len(cases)} cases -> {outdir}/", file=sys.stderr)
+    try:
+        rep = run_sweep(sc, cases, outdir, workers=args.workers, scheduler=args.scheduler, fmu_path=args.fmu,
+                        backend_name=args.backend, timeseries=args.timeseries, progress=not args.no_progress,
+                        retry_failed=args.retry_failed)
+    except KeyboardInterrupt:
+        done = len(list((outdir / "cases").glob("*.json")))
+        print(f"interrupted: {done} case results are saved in {outdir}/cases; run the same command to resume",
+              file=sys.stderr)
+        return 130
+    if args.parquet:
+        _write_parquet(rep.table)
+    print(f"{rep.n_cases} cases: {rep.computed} computed, {rep.reused} reused, {rep.failed} failed; "
+          f"{rep.elapsed:.1f} s; table {rep.table}")
+    for r in rep.records:
+        if r and r["status"] != "ok":
+            print(f"  failed {r['case_id']} {r['overrides']}: {r['error']}")
+    return 0
+
+
+def _write_parquet(table: Path) -> None:
+    try:
+        import pandas as pd
+    except ImportError as err:
+        raise SystemExit("--parquet needs pandas and pyarrow (pip install pandas pyarrow)") from err
+    pd.read_csv(table).to_parquet(table.with_suffix(".parquet"))
+
+
+def cmd_example(args) -> int:
+    from harness.examples import EXAMPLES
+
+    res = EXAMPLES[args.name](outdir=Path(args.out or Path("results") / "examples" / args.name), workers=args.workers,
+                              scheduler=args.scheduler, fmu_path=args.fmu, backend_name=args.backend)
+    for k, v in res.items():
+        if isinstance(v, float) and math.isfinite(v):
+            print(f"{k}: {v:.5g}")
+        elif not isinstance(v, (list, dict)):
+            print(f"{k}: {v}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="python -m harness", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("list", help="list the shipped scenarios")
+    p.set_defaults(func=cmd_list)
+
+    p = sub.add_parser("validate", help="validate scenario files against the FMU's variables")
+    p.add_argument("scenario", nargs="+")
+    _common(p)
+    p.set_defaults(func=cmd_validate)
+
+    p = sub.add_parser("run", help="simulate a scenario; print key results beside the paper; write CSV, JSON, figures")
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO,
+                   help=f"shipped scenario name or TOML file (default {DEFAULT_SCENARIO})")
+    p.add_argument("--out", help="output directory (default ./results/<scenario>)")
+    p.add_argument("--target-takeoff-speed", type=float, metavar="V",
+                   help="solve the release distance (start_distance) that gives take-off speed V (m/s)")
+    p.add_argument("--compare", nargs="+", metavar="SCENARIO", help="overlay these scenarios in Fig. 3, 4 and rates")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter or constant input")
+    p.add_argument("--stop-time", type=float, help="override simulation.stop_time (s)")
+    p.add_argument("--output-interval", type=float, help="override simulation.output_interval (s)")
+    p.add_argument("--no-figures", action="store_true", help="skip the figures")
+    p.add_argument("--no-gif", action="store_true", help="skip the GIF animation")
+    p.add_argument("--svg", action="store_true", help="also write SVG figures")
+    _common(p)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("sweep", help="grid or random sweep over FMU parameters/inputs on Dask")
+    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="base scenario")
+    p.add_argument("--grid", action="append", metavar="NAME=A:B:N|V1,V2,..", help="grid axis (repeatable)")
+    p.add_argument("--random", type=int, default=0, metavar="N", help="N random samples of the --range axes")
+    p.add_argument("--range", action="append", metavar="NAME=LO:HI", help="uniform range for --random")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--out", help="sweep directory (default ./results/sweep-<scenario>); re-run to resume")
+    p.add_argument("--workers", type=int, default=2, help="local Dask worker processes (default 2)")
+    p.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler instead")
+    p.add_argument("--stop-time", type=float, help="override simulation.stop_time (s)")
+    p.add_argument("--output-interval", type=float, help="override simulation.output_interval (s)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a base parameter or input")
+    p.add_argument("--timeseries", action="store_true", help="also write each case's full result CSV")
+    p.add_argument("--retry-failed", action="store_true", help="recompute cases that failed before")
+    p.add_argument("--parquet", action="store_true", help="also write table.parquet (needs pandas + pyarrow)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    _common(p)
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("example", help="worked sweep examples with plots")
+    p.add_argument("name", choices=("gate", "wind"))
+    p.add_argument("--out", help="output directory (default ./results/examples/<name>)")
+    p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--scheduler", metavar="ADDRESS")
+    _common(p)
+    p.set_defaults(func=cmd_example)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ScenarioError, backend.FmuNotFoundError, backend.SimulationError, ValueError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

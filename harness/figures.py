@@ -1,0 +1,389 @@
+"""The paper's figures (2, 3 A-E, 4), the rate-of-moment-change figure and the GIF animation.
+
+All figures read the result by name. Time is from release (s); moments are about the whole-body CoM,
+positive = backward (counter-clockwise, MODEL.md section 2); joint moments positive = extension.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from harness.analysis import (  # noqa: E402
+    JOINTS,
+    RTD_PER_LEG,
+    WINDOW_AFTER,
+    WINDOW_BEFORE,
+    capacity_rate,
+    event_times,
+    segment_rates,
+)
+
+# Stick-figure drawing only (schematic; the FMU does not output joint positions). Segment lengths scale
+# with body_height as in MODEL.md section 4: leg 0.246 H, thigh 0.245 H, hip to top of head 0.457 H.
+# As in skijump_fmu/body.py, the ankle is drawn above the middle of the base, 0.15 m (at 1.75 m) high.
+# The CoM dot is the FMU's x_com, y_com output.
+LEG, THIGH, TRUNK = 0.246, 0.245, 0.457
+ANKLE_BACK, ANKLE_UP = 0.5, 0.15 / 1.75
+COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown")
+JOINT_LABEL = {"ankle": "ankle (+ plantar flexion)", "knee": "knee (+ extension)", "hip": "hip (+ extension)"}
+
+
+def _u(deg):
+    a = np.radians(deg)
+    return np.array([np.cos(a), np.sin(a)])
+
+
+def stick_points(row, parameters: dict) -> dict:
+    """Schematic joint positions (m) of one result row: toe, heel, ankle, knee, hip, head."""
+    h = float(parameters.get("body_height", 1.75))
+    base = float(parameters.get("contact_length", 0.9))
+    phi1 = float(row["foot_angle"])
+    u, n = _u(phi1), _u(phi1 + 90.0)
+    toe = np.array([row["x_toe"], row["y_toe"]])
+    heel = toe - base * u
+    ankle = toe - ANKLE_BACK * base * u + ANKLE_UP * h * n
+    phi2 = phi1 + float(row["ankle_angle"])
+    knee = ankle + LEG * h * _u(phi2)
+    phi3 = phi2 + 180.0 - float(row["knee_angle"])
+    hip = knee + THIGH * h * _u(phi3)
+    phi4 = phi3 + 180.0 + float(row["hip_angle"])
+    head = hip + TRUNK * h * _u(phi4)
+    return {"toe": toe, "heel": heel, "ankle": ankle, "knee": knee, "hip": hip, "head": head, "u": u, "n": n}
+
+
+def draw_stick(ax, row, parameters, color="k", alpha=1.0, forces=True, force_scale=1e-3, label=None):
+    """Draw the stick figure of ``row``; with ``forces``, the normal force at the CoP, friction and drag.
+
+    ``force_scale`` is metres of arrow per newton.
+    """
+    p = stick_points(row, parameters)
+    h = float(parameters.get("body_height", 1.75))
+    ax.plot(*np.array([p["toe"], p["heel"]]).T, color=color, lw=3, alpha=alpha, solid_capstyle="butt")
+    chain = np.array([p["ankle"], p["knee"], p["hip"], p["head"]])
+    ax.plot(*chain.T, color=color, lw=2, alpha=alpha, marker="o", ms=3, label=label)
+    head_c = p["head"] - 0.06 * h * _u(math.degrees(math.atan2(*(p["head"] - p["hip"])[::-1])))
+    ax.add_patch(plt.Circle(head_c, 0.06 * h, fill=False, color=color, alpha=alpha, lw=1.5))
+    com = np.array([row["x_com"], row["y_com"]])
+    ax.plot(*com, "o", color=color, ms=7, alpha=alpha, mec="k")
+    if forces:
+        cop = p["toe"] - float(row["cop_from_toe"]) * p["u"]
+        fn = float(row["normal_force"]) * force_scale * p["n"]
+        ax.annotate("", cop + fn, cop, arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=2, alpha=alpha))
+        ff = float(row["friction_force"]) * force_scale * (-p["u"])
+        ax.annotate("", cop + ff, cop, arrowprops=dict(arrowstyle="-|>", color="tab:brown", lw=1.5, alpha=alpha))
+        v = np.array([row["vx_com"], row["vy_com"]])
+        if np.linalg.norm(v) > 0:
+            fd = float(row["drag_force"]) * force_scale * (-v / np.linalg.norm(v))
+            ax.annotate("", com + fd, com, arrowprops=dict(arrowstyle="-|>", color="tab:cyan", lw=1.5,
+                                                          alpha=alpha))
+    return p
+
+
+def _event_lines(ax, ev, label=False):
+    for name in ("E1", "E2"):
+        if math.isfinite(ev[name]):
+            ax.axvline(ev[name], color="0.4", ls=":", lw=1)
+            if label:
+                ax.text(ev[name], 1.0, f" {name}", transform=ax.get_xaxis_transform(), va="bottom", fontsize=8)
+    if math.isfinite(ev["takeoff"]):
+        ax.axvline(ev["takeoff"], color="0.4", ls="--", lw=1)
+        if label:
+            ax.text(ev["takeoff"], 1.0, " take-off", transform=ax.get_xaxis_transform(), va="bottom", fontsize=8)
+
+
+def _live(res):
+    ev = event_times(res)
+    end = ev["takeoff"] if math.isfinite(ev["takeoff"]) else res["time"][-1]
+    return res["time"] <= end + 1e-9
+
+
+def save(fig, outdir: Path, stem: str, formats=("png",)) -> list[Path]:
+    """Save ``fig`` as ``outdir/stem.<fmt>`` for each format; close it."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for f in formats:
+        path = outdir / f"{stem}.{f}"
+        fig.savefig(path, dpi=130 if f == "png" else None, bbox_inches="tight")
+        paths.append(path)
+    plt.close(fig)
+    return paths
+
+
+def figure2(res, parameters, title=""):
+    """Paper Fig. 2: the in-run with time dots (0.1 s), normal-force arrows and stick figures at E1 and E2."""
+    ev = event_times(res)
+    live = _live(res)
+    t, x, y = res["time"][live], res["x_toe"][live], res["y_toe"][live]
+    fig = plt.figure(figsize=(12, 8.5))
+    gs = fig.add_gridspec(2, 2, height_ratios=[1.4, 1], width_ratios=[1, 1])
+    ax = fig.add_subplot(gs[0, :])
+    ax.plot(x, y, color="k", lw=1.5, label="in-run (toe path)")
+    phi = np.radians(res["foot_angle"][live])
+    nx, ny = -np.sin(phi), np.cos(phi)
+    dt = float(np.median(np.diff(t)))
+    step = max(1, int(round(0.1 / dt)))
+    idx = np.arange(0, len(t), step)
+    off = 1.5  # m below the track
+    ax.plot(x[idx] - off * nx[idx], y[idx] - off * ny[idx], ".", color="tab:blue", ms=3,
+            label="time dots, every 0.1 s (1.5 m below the track)")
+    scale = 10.0 / 1000.0  # 10 m of arrow per 1000 N
+    arrow_t = list(np.arange(0.0, t[-1], 1.0))
+    for name in ("E1", "E2"):
+        if math.isfinite(ev[name]):
+            arrow_t += [ev[name] + 0.3]
+    first = True
+    last_xy = None
+    for ta in sorted(arrow_t):
+        i = int(np.searchsorted(t, ta))
+        if i >= len(t) or (last_xy is not None and math.hypot(x[i] - last_xy[0], y[i] - last_xy[1]) < 6.0):
+            continue
+        last_xy = (x[i], y[i])
+        fn = res["normal_force"][live][i]
+        ax.annotate("", (x[i] + scale * fn * nx[i], y[i] + scale * fn * ny[i]), (x[i], y[i]),
+                    arrowprops=dict(arrowstyle="-|>", color="tab:red", lw=1.5))
+        ax.text(x[i] + scale * fn * nx[i], y[i] + scale * fn * ny[i] + 0.8, f"{fn:.0f} N", fontsize=7,
+                ha="center", color="tab:red")
+        if first:
+            ax.plot([], [], color="tab:red", label="normal force (10 m per 1000 N)")
+            first = False
+    for name, ti in (("E1", ev["E1"]), ("E2", ev["E2"]), ("edge", ev["takeoff"])):
+        if math.isfinite(ti):
+            i = min(int(np.searchsorted(t, ti)), len(t) - 1)
+            ax.plot(x[i], y[i], "o", mfc="none", mec="k", ms=12)
+            ax.annotate(name, (x[i], y[i]), xytext=(8, 8), textcoords="offset points", fontsize=10)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m), origin at the take-off edge")
+    ax.set_ylabel("y (m)")
+    ax.set_title(title or "In-run: profile, time dots and normal force")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.grid(alpha=0.3)
+    cop = res["cop_from_toe"]
+    for col, (name, pick, letter) in enumerate((("E1", np.argmin, "A"), ("E2", np.argmax, "B"))):
+        axi = fig.add_subplot(gs[1, col])
+        te = ev[name]
+        if not math.isfinite(te):
+            axi.set_axis_off()
+            continue
+        w = np.flatnonzero((res["time"] >= te) & (res["time"] <= te + 0.1))
+        before = int(np.searchsorted(res["time"], te - 0.05))
+        crit = int(w[pick(cop[w])]) if len(w) else before
+        draw_stick(axi, res[before], parameters, color="0.6", alpha=0.8, forces=True,
+                   label=f"t = {res['time'][before]:.3f} s (before {name})")
+        draw_stick(axi, res[crit], parameters, color="k", forces=True,
+                   label=f"t = {res['time'][crit]:.3f} s, CoP {cop[crit]:.2f} m behind toe")
+        xs = res["x_toe"][max(0, before - 400):crit + 400]
+        ys = res["y_toe"][max(0, before - 400):crit + 400]
+        axi.plot(xs, ys, color="k", lw=0.8)
+        cx, cy = res["x_toe"][crit], res["y_toe"][crit]
+        axi.set_xlim(cx - 2.4, cx + 1.2)
+        axi.set_ylim(cy - 1.0, cy + 1.6)
+        axi.set_aspect("equal")
+        axi.plot([], [], color="tab:red", label="normal force at CoP (1 m per 1000 N)")
+        axi.plot([], [], color="tab:brown", label="snow friction")
+        axi.plot([], [], color="tab:cyan", label="total drag at CoM")
+        axi.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        axi.set_title(f"{letter}: around {name} (CoP most {'forward' if name == 'E1' else 'backward'})",
+                      fontsize=10)
+        axi.set_xlabel("x (m)")
+        axi.set_ylabel("y (m)")
+        axi.grid(alpha=0.3)
+    fig.text(0.01, 0.005, "Stick figures are schematic (MODEL.md segment lengths); the dot is the FMU's CoM.",
+             fontsize=7, color="0.4")
+    fig.tight_layout()
+    return fig
+
+
+def figure3(runs):
+    """Paper Fig. 3 A-E for one or more runs: ``runs`` is a list of ``(label, result)``."""
+    fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
+    for k, (label, res) in enumerate(runs):
+        c = COLORS[k % len(COLORS)]
+        live = _live(res)
+        t = res["time"][live]
+        a = axes[0]
+        a.plot(t, res["moment_normal"][live], color=c, ls="-", label=f"{label}: normal force")
+        a.plot(t, res["moment_air"][live], color=c, ls="--", label=f"{label}: drag + lift")
+        a.plot(t, res["moment_friction"][live], color=c, ls=":", label=f"{label}: snow friction")
+        axes[1].plot(t, res["moment_total"][live], color=c, label=label)
+        axes[2].plot(t, res["angular_momentum"][live], color=c, label=label)
+        axes[3].plot(t, res["cop_arm"][live], color=c, label=label)
+        axes[4].plot(t, res["normal_force"][live], color=c, label=label)
+        for ax in axes:
+            _event_lines(ax, event_times(res), label=(ax is axes[0] and k == 0))
+    ylab = ("moment about CoM (N·m)", "total moment (N·m)", "angular momentum (kg·m²/s)",
+            "moment arm of F_N (m)", "normal force (N)")
+    titles = ("A: moments about the CoM (+ = backward)", "B: total external moment",
+              "C: angular momentum about the CoM (+ = backward)",
+              "D: moment arm of the normal force (+ = CoP in front of CoM)", "E: normal force")
+    for ax, yl, ti in zip(axes, ylab, titles, strict=True):
+        ax.set_ylabel(yl)
+        ax.set_title(ti, fontsize=10, loc="left")
+        ax.grid(alpha=0.3)
+        ax.axhline(0, color="k", lw=0.5)
+    axes[0].legend(fontsize=7, ncol=max(1, len(runs)), loc="lower left")
+    if len(runs) > 1:
+        axes[4].legend(fontsize=8)
+    axes[-1].set_xlabel("time from release (s); dotted: E1, E2; dashed: take-off")
+    fig.tight_layout()
+    return fig
+
+
+def figure4(runs):
+    """Paper Fig. 4: joint moments zoomed around E1 and E2 (time relative to the event, ms)."""
+    fig, axes = plt.subplots(3, 2, figsize=(10, 9), sharex="col")
+    for k, (label, res) in enumerate(runs):
+        c = COLORS[k % len(COLORS)]
+        ev = event_times(res)
+        for col, name in enumerate(("E1", "E2")):
+            te = ev[name]
+            if not math.isfinite(te):
+                continue
+            w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER)
+            tr = 1000 * (res["time"][w] - te)
+            ce = res["contact_events"][w]
+            for row, j in enumerate(JOINTS):
+                ax = axes[row, col]
+                ax.plot(tr, res[f"{j}_moment"][w], color=c, lw=1.5, label=label)
+                if k == 0:
+                    for tc in tr[1:][np.diff(ce) != 0]:
+                        ax.axvline(tc, color="0.75", lw=0.8)
+    for col, name in enumerate(("E1 (curve entrance)", "E2 (curve exit)")):
+        axes[0, col].set_title(name)
+        axes[-1, col].set_xlabel(f"time relative to the toe passing {name[:2]} (ms)")
+        for row, j in enumerate(JOINTS):
+            ax = axes[row, col]
+            ax.axvline(0, color="k", ls=":", lw=1)
+            ax.set_ylabel(f"{JOINT_LABEL[j]} (N·m)")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.suptitle("Net joint moments (both legs) around the curve entrance and exit\n"
+                 "dotted: toe passes the event; grey: contact events (a contact passes E1/E2)", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def figure_rates(runs):
+    """|d joint moment / dt| around E1 and E2 against the human capacity lines (MODEL.md section 9).
+
+    Rates are computed only inside segments of constant ``contact_events``; the right column shows the
+    paper's metric, the largest change within 10 ms, against what the capacity allows in 10 ms.
+    """
+    fig, axes = plt.subplots(3, 3, figsize=(13, 9), gridspec_kw={"width_ratios": [1, 1, 0.8]})
+    for k, (label, res) in enumerate(runs):
+        c = COLORS[k % len(COLORS)]
+        ev = event_times(res)
+        for col, name in enumerate(("E1", "E2")):
+            te = ev[name]
+            if not math.isfinite(te):
+                continue
+            w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER)
+            tr = 1000 * (res["time"][w] - te)
+            for row, j in enumerate(JOINTS):
+                r = np.abs(segment_rates(res["time"], res[f"{j}_moment"], res["contact_events"]))[w]
+                axes[row, col].plot(tr, r, color=c, lw=1.5, label=label)
+    from harness.analysis import max_change_within
+
+    width = 0.8 / max(1, len(runs))
+    for k, (label, res) in enumerate(runs):
+        ev = event_times(res)
+        for row, j in enumerate(JOINTS):
+            vals = []
+            for name in ("E1", "E2"):
+                te = ev[name]
+                w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER) \
+                    if math.isfinite(te) else np.zeros(len(res), bool)
+                vals.append(max_change_within(res["time"][w], res[f"{j}_moment"][w]) if w.sum() > 1 else 0)
+            axes[row, 2].bar(np.arange(2) + (k - (len(runs) - 1) / 2) * width, vals, width,
+                             color=COLORS[k % len(COLORS)], label=label)
+    for row, j in enumerate(JOINTS):
+        cap = capacity_rate(j)
+        for col in range(2):
+            ax = axes[row, col]
+            ax.axvline(0, color="k", ls=":", lw=1)
+            if cap:
+                ax.axhline(cap, color="tab:orange", lw=2, ls="--",
+                           label=f"capacity {cap:.0f} N·m/s (2 × {RTD_PER_LEG[j]:.0f} per leg)")
+            else:
+                ax.text(0.02, 0.9, "no capacity value in MODEL.md §9", transform=ax.transAxes, fontsize=8)
+            ax.set_ylabel(f"|d {j} moment/dt| (N·m/s)")
+            ax.grid(alpha=0.3)
+            ax.legend(fontsize=7, loc="upper right")
+        bx = axes[row, 2]
+        if cap:
+            bx.axhline(cap * 0.01, color="tab:orange", lw=2, ls="--", label=f"capacity in 10 ms: {cap * 0.01:.0f} N·m")
+        bx.set_xticks([0, 1], ["around E1", "around E2"])
+        bx.set_ylabel(f"largest {j} change in 10 ms (N·m)")
+        bx.grid(alpha=0.3, axis="y")
+        bx.legend(fontsize=7)
+    axes[0, 0].set_title("around E1 (curve entrance)")
+    axes[0, 1].set_title("around E2 (curve exit)")
+    axes[0, 2].set_title("paper's metric")
+    axes[-1, 0].set_xlabel("time relative to E1 (ms)")
+    axes[-1, 1].set_xlabel("time relative to E2 (ms)")
+    fig.suptitle("Rate of joint-moment change needed to hold the posture vs human capacity (bilateral)\n"
+                 "rates differenced within constant contact only; jumps at contact events are in the 10-ms metric",
+                 fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 0.1):
+    """A GIF of the stick figure down the in-run: overview (left) and a close-up that follows the toe."""
+    from matplotlib.animation import FuncAnimation, PillowWriter
+
+    live = _live(res)
+    idx_live = np.flatnonzero(live)
+    t = res["time"]
+    frames = [int(idx_live[min(np.searchsorted(t[idx_live], tf), len(idx_live) - 1)])
+              for tf in np.arange(0, t[idx_live[-1]] + 1e-9, frame_dt)]
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(9, 4.2), gridspec_kw={"width_ratios": [1.3, 1]})
+
+    def draw(i):
+        a0.clear()
+        a1.clear()
+        row = res[i]
+        a0.plot(res["x_toe"][live], res["y_toe"][live], "k", lw=1)
+        a0.plot(row["x_toe"], row["y_toe"], "o", color="tab:red", ms=6)
+        a0.set_aspect("equal")
+        a0.set_xlabel("x (m)")
+        a0.set_ylabel("y (m)")
+        a0.set_title(f"t = {row['time']:.1f} s   v = {row['speed']:.1f} m/s ({3.6 * row['speed']:.0f} km/h)",
+                     fontsize=9)
+        a0.grid(alpha=0.3)
+        lo, hi = max(0, i - 3000), min(len(res), i + 3000)
+        a1.plot(res["x_toe"][lo:hi], res["y_toe"][lo:hi], "k", lw=1)
+        draw_stick(a1, row, parameters, forces=True, force_scale=1e-3)
+        a1.set_xlim(row["x_toe"] - 2.2, row["x_toe"] + 1.0)
+        a1.set_ylim(row["y_toe"] - 0.8, row["y_toe"] + 1.8)
+        a1.set_aspect("equal")
+        a1.set_xlabel("x (m)")
+        a1.set_title(f"F_N = {row['normal_force']:.0f} N (red, 1 m per 1000 N)", fontsize=9)
+        a1.grid(alpha=0.3)
+
+    anim = FuncAnimation(fig, draw, frames=frames)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=70)
+    plt.close(fig)
+    return path
+
+
+def all_figures(label, res, parameters, outdir, formats=("png",), gif=True) -> list[Path]:
+    """Figures 2, 3, 4, the rates figure and (optionally) the GIF for one run."""
+    paths = []
+    paths += save(figure2(res, parameters, title=f"{label}: in-run profile, time dots and normal force"),
+                  outdir, "fig2_profile", formats)
+    paths += save(figure3([(label, res)]), outdir, "fig3_moments", formats)
+    paths += save(figure4([(label, res)]), outdir, "fig4_joint_moments", formats)
+    paths += save(figure_rates([(label, res)]), outdir, "fig_moment_rates", formats)
+    if gif:
+        paths.append(animation_gif(res, parameters, Path(outdir) / "inrun.gif"))
+    return paths

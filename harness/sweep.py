@@ -1,0 +1,293 @@
+"""Parameter sweeps on Dask: grid or random samples over any FMU parameters or constant inputs.
+
+Layout of a sweep directory::
+
+    sweep.json           the spec and the list of cases (written first)
+    cases/<id>.json      one result per case, written atomically when the case finishes (ok or error)
+    timeseries/<id>.csv  optional full result of each case (written on the worker, atomically)
+    table.csv            one row per case, assembled from cases/ at the end
+
+A case's id is a hash of everything that determines its result (the base scenario, the overrides, the
+stop time and output interval), so re-running the same command skips every case that already has a
+result file: an interrupted sweep resumes without recomputing or losing anything. A case that fails is
+recorded with ``status = "error"`` and its error message; it does not stop the sweep
+(``--retry-failed`` recomputes such cases).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import logging
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from harness import backend
+from harness.analysis import SUMMARY_KEYS, summarize
+from harness.run import atomic_write_text, dumps, write_result_csv
+from harness.scenario import Scenario
+
+SWEEP_FORMAT = 1
+
+
+class SweepSpecError(ValueError):
+    """An invalid sweep specification (names the offending variable)."""
+
+
+def parse_grid(items: list[str]) -> dict[str, list[float]]:
+    """``name=a:b:n`` (n points from a to b), ``name=v1,v2,...`` or ``name=v`` -> values."""
+    out = {}
+    for item in items or []:
+        name, sep, spec = item.partition("=")
+        name = name.strip()
+        if not sep or not name or not spec:
+            raise SweepSpecError(f"--grid {item!r}: expected name=a:b:n or name=v1,v2,...")
+        try:
+            if ":" in spec:
+                a, b, n = spec.split(":")
+                if int(n) < 1:
+                    raise ValueError
+                out[name] = [float(v) for v in np.linspace(float(a), float(b), int(n))]
+            else:
+                out[name] = [float(v) for v in spec.split(",")]
+        except ValueError as err:
+            raise SweepSpecError(f"--grid {item!r}: expected name=a:b:n (n >= 1) or name=v1,v2,...") from err
+    return out
+
+
+def parse_ranges(items: list[str]) -> dict[str, tuple[float, float]]:
+    """``name=lo:hi`` -> (lo, hi) for random sampling."""
+    out = {}
+    for item in items or []:
+        name, sep, spec = item.partition("=")
+        try:
+            lo, hi = (float(v) for v in spec.split(":"))
+        except ValueError as err:
+            raise SweepSpecError(f"--range {item!r}: expected name=lo:hi") from err
+        if not sep or not name.strip() or hi < lo:
+            raise SweepSpecError(f"--range {item!r}: expected name=lo:hi with lo <= hi")
+        out[name.strip()] = (lo, hi)
+    return out
+
+
+def make_cases(grid: dict | None = None, ranges: dict | None = None, samples: int = 0, seed: int = 0) -> list[dict]:
+    """Case overrides (name -> value): the full grid, times ``samples`` random draws from ``ranges``."""
+    grid = grid or {}
+    names = list(grid)
+    base = [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(grid[n] for n in names))] or [{}]
+    if not ranges:
+        return base
+    rng = np.random.default_rng(seed)
+    draws = [{n: float(rng.uniform(lo, hi)) for n, (lo, hi) in ranges.items()} for _ in range(max(1, samples))]
+    return [{**b, **d} for b in base for d in draws]
+
+
+def split_overrides(overrides: dict, variables: dict) -> tuple[dict, dict]:
+    """(parameters, constant inputs) of a case; unknown names raise :class:`SweepSpecError`."""
+    params, inputs = {}, {}
+    for name, value in overrides.items():
+        info = variables.get(name)
+        if info is None or info.causality not in ("parameter", "input"):
+            valid = sorted(n for n, i in variables.items() if i.causality in ("parameter", "input"))
+            raise SweepSpecError(f"cannot sweep {name!r}: not an FMU parameter or input; valid: {', '.join(valid)}")
+        if info.causality == "parameter":
+            params[name] = int(round(value)) if info.kind in ("Integer", "Boolean") else float(value)
+        else:
+            inputs[name] = float(value)
+    return params, inputs
+
+
+def case_id(scenario: Scenario, overrides: dict) -> str:
+    """Content hash of a case (base scenario incl. time series, overrides, stop time, output interval)."""
+    h = hashlib.sha1()
+    doc = {"parameters": scenario.parameters, "stop_time": scenario.stop_time,
+           "output_interval": scenario.output_interval, "overrides": overrides,
+           "inputs": {k: (v if not isinstance(v, tuple) else [list(map(float, v[0])), list(map(float, v[1]))])
+                      for k, v in sorted(scenario.inputs.items())}}
+    h.update(json.dumps(doc, sort_keys=True).encode())
+    return h.hexdigest()[:12]
+
+
+def run_case(task: dict) -> dict:
+    """Run one case (on a worker). Never raises for a model failure: the error is recorded in the result."""
+    t0 = time.perf_counter()
+    rec = {"case_id": task["case_id"], "index": task["index"], "overrides": task["overrides"],
+           "worker_pid": os.getpid()}
+    try:
+        sc: Scenario = task["scenario"]
+        res = backend.simulate(task["parameters"], sc.stop_time, sc.output_interval, task["input_array"],
+                               fmu_path=task["fmu_path"], backend=task["backend"])
+        rec["summary"] = summarize(res, task["parameters"])
+        if task.get("timeseries_dir"):
+            write_result_csv(res, Path(task["timeseries_dir"]) / f"{task['case_id']}.csv")
+        rec["status"] = "ok"
+        rec["error"] = ""
+    except Exception as err:  # recorded, the sweep goes on
+        rec["status"] = "error"
+        rec["error"] = f"{type(err).__name__}: {err}"
+    rec["elapsed"] = time.perf_counter() - t0
+    return rec
+
+
+@dataclass
+class SweepReport:
+    """What a sweep did: cases in total, computed now, reused from an earlier run, failed; where the table is."""
+
+    outdir: Path
+    n_cases: int
+    computed: int
+    reused: int
+    failed: int
+    table: Path
+    elapsed: float
+    records: list = field(default_factory=list)
+
+
+def _read_record(path: Path):
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _local_cluster(workers: int):
+    from dask.distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                        silence_logs=logging.ERROR, memory_limit=0)
+
+
+def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int = 2, scheduler: str | None = None,
+              fmu_path=None, backend_name: str | None = None, timeseries: bool = False, progress: bool = True,
+              retry_failed: bool = False, client=None, _stop_after: int | None = None) -> SweepReport:
+    """Run ``cases`` (override dicts) of ``scenario`` on Dask and assemble ``outdir/table.csv``.
+
+    Args:
+        scenario: the base scenario.
+        cases: list of overrides (parameter or input name -> value).
+        outdir: the sweep directory (created; reused to resume).
+        workers: worker processes of the local cluster (ignored with ``scheduler`` or ``client``).
+        scheduler: address of an existing Dask scheduler (``tcp://host:8786``).
+        fmu_path: the FMU (workers must see the same path).
+        timeseries: also write each case's full result CSV.
+        progress: show a tqdm progress bar.
+        retry_failed: recompute cases whose stored result is an error.
+        client: an existing ``dask.distributed.Client`` to use.
+        _stop_after: testing hook: raise KeyboardInterrupt after this many cases were saved.
+    """
+    t_start = time.perf_counter()
+    outdir = Path(outdir)
+    cases_dir = outdir / "cases"
+    cases_dir.mkdir(parents=True, exist_ok=True)
+    for stale in cases_dir.glob(".*.tmp"):  # left by an interrupted atomic write: never a result
+        stale.unlink(missing_ok=True)
+    name = backend.backend_name(backend_name)
+    fmu = str(backend.find_fmu(fmu_path)) if name == "fmu" else None
+    variables = backend.variables(fmu, name)
+    tasks = []
+    for i, ov in enumerate(cases):
+        params, inputs = split_overrides(ov, variables)
+        sc = scenario.with_overrides(params, inputs)
+        cid = case_id(scenario, ov)
+        tasks.append({"case_id": cid, "index": i, "overrides": ov, "scenario": sc, "parameters": sc.parameters,
+                      "input_array": sc.input_array(), "fmu_path": fmu, "backend": name,
+                      "timeseries_dir": str(outdir / "timeseries") if timeseries else None})
+    if len({t["case_id"] for t in tasks}) != len(tasks):
+        raise SweepSpecError("the sweep contains duplicate cases")
+    atomic_write_text(outdir / "sweep.json", dumps({
+        "format": SWEEP_FORMAT, "scenario": scenario.to_dict(), "backend": name, "fmu": fmu,
+        "cases": [{"case_id": t["case_id"], "index": t["index"], "overrides": t["overrides"]} for t in tasks]}))
+
+    todo = []
+    for t in tasks:
+        rec = _read_record(cases_dir / f"{t['case_id']}.json")
+        if rec is None or (retry_failed and rec.get("status") != "ok"):
+            todo.append(t)
+    computed = 0
+    if todo:
+        from dask.distributed import Client, as_completed
+        from tqdm import tqdm
+
+        own_cluster = own_client = None
+        try:
+            if client is None:
+                if scheduler:
+                    client = own_client = Client(scheduler)
+                else:
+                    own_cluster = _local_cluster(workers)
+                    client = own_client = Client(own_cluster)
+            futures = client.map(run_case, todo, key=[f"skijump-case-{t['case_id']}" for t in todo], pure=False)
+            by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
+            bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="sweep", unit="case",
+                       disable=not progress)
+            try:
+                for fut in as_completed(futures):
+                    try:
+                        rec = fut.result()
+                    except Exception as err:  # the worker died (segfault, killed): record it too
+                        t = by_key[fut.key]
+                        rec = {"case_id": t["case_id"], "index": t["index"], "overrides": t["overrides"],
+                               "status": "error", "error": f"worker failure: {type(err).__name__}: {err}"}
+                    atomic_write_text(cases_dir / f"{rec['case_id']}.json", dumps(rec))
+                    computed += 1
+                    bar.update(1)
+                    if _stop_after is not None and computed >= _stop_after:
+                        raise KeyboardInterrupt
+            finally:
+                bar.close()
+                for f in futures:
+                    f.cancel()
+        finally:
+            if own_client is not None:
+                own_client.close()
+            if own_cluster is not None:
+                own_cluster.close()
+
+    records = []
+    for t in tasks:
+        rec = _read_record(cases_dir / f"{t['case_id']}.json")
+        records.append(rec)
+    table = write_table(records, list(cases[0].keys()) if cases else [], outdir / "table.csv")
+    failed = sum(1 for r in records if r and r.get("status") != "ok")
+    return SweepReport(outdir, len(tasks), computed, len(tasks) - len(todo), failed, table,
+                       time.perf_counter() - t_start, records)
+
+
+def write_table(records: list[dict], swept: list[str], path: Path) -> Path:
+    """One row per case: id, index, status, swept values, every summary key, elapsed, error (CSV)."""
+    header = ["case_id", "index", "status", *swept, *SUMMARY_KEYS, "elapsed", "error"]
+    lines = [",".join(header)]
+    for rec in records:
+        if rec is None:
+            continue
+        s = rec.get("summary") or {}
+        row = [rec["case_id"], str(rec["index"]), rec["status"]]
+        row += [repr(float(rec["overrides"].get(n, math.nan))) for n in swept]
+        row += ["" if s.get(k) is None else f"{float(s[k]):.10g}" for k in SUMMARY_KEYS]
+        row += [f"{rec.get('elapsed', math.nan):.4f}", '"' + rec.get("error", "").replace('"', "'") + '"']
+        lines.append(",".join(row))
+    atomic_write_text(path, "\n".join(lines) + "\n")
+    return path
+
+
+def read_table(path: Path) -> list[dict]:
+    """The sweep table as a list of dicts (numbers as float, empty as NaN)."""
+    import csv
+
+    rows = []
+    with open(path, newline="") as f:
+        for r in csv.DictReader(f):
+            out = {}
+            for k, v in r.items():
+                if k in ("case_id", "status", "error"):
+                    out[k] = v
+                else:
+                    out[k] = float(v) if v not in ("", None) else math.nan
+            rows.append(out)
+    return rows
