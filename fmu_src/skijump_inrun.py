@@ -19,7 +19,6 @@ FMU state: ``_get_fmu_state``/``_set_fmu_state`` save and restore the *whole* co
 
 from __future__ import annotations
 
-import copy
 import pickle
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
@@ -140,7 +139,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self._error("not a skijump_inrun FMU state; state unchanged")
             return
         try:
-            self.model.set_state(copy.deepcopy(state["model"]))
+            self.model.set_state(state["model"])  # the core deep-copies what it restores
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
             self._error(f"could not restore the FMU state: {type(err).__name__}: {err}")
             return
