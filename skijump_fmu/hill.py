@@ -1,0 +1,236 @@
+"""In-run profiles: first straight, transition curve, take-off table.
+
+The track is parameterised by its arc length ``sigma`` (m), measured from the curve
+entrance E1 (``sigma = 0``), negative on the first straight. The toe's path coordinate is
+``sigma``; the origin of the world frame is the take-off edge (x forward/downhill, y up).
+
+Each piece of the track (straight, circle, cubic parabola, table) is an analytic curve that
+can be evaluated *beyond* its own range. The integrator uses that to keep the formulas of
+one piece for a whole solver step and to locate the passage onto the next piece exactly
+(no curvature jump is ever smeared across a step).
+
+Geometry of the FIS cubic transition (ICR 2008), in axes xi along the straight and eta
+normal to it: ``eta = C xi^3`` with ``d = 2 r1 sin(D) cos^2(D)``, ``C = tan(D) / (3 d^2)``,
+``D = gamma - alpha``; its curvature rises from 0 at E1 to 1/r1 at E2.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import ParameterError
+
+STRAIGHT, CURVE, TABLE = 0, 1, 2
+
+
+
+
+@dataclass(frozen=True)
+class HillGeometry:
+    """The five hill parameters of the interface plus the transition shape.
+
+    Attributes:
+        straight_length: first straight length L1 (m).
+        straight_angle: first straight slope gamma below horizontal (deg).
+        curve_radius: circle radius r1, or the cubic's radius at E2 (m).
+        table_length: take-off table length t (m).
+        table_angle: table slope alpha below horizontal (deg).
+        profile: 0 = circular arc, 1 = FIS cubic parabola.
+    """
+
+    straight_length: float = 95.0
+    straight_angle: float = 34.0
+    curve_radius: float = 105.0
+    table_length: float = 6.65
+    table_angle: float = 11.0
+    profile: int = 0
+
+
+#: Hill presets. K120/K90: the paper; HS140: Granaasen 2008-2020 profile (Open-Ski-Jumping
+#: hill data, Jonek2208: in-run e = 88.65 m of which es = 13.41 m start area, r1 = 105 m,
+#: t = 6.5 m, alpha = 11.3 deg); here the straight is e minus the curve and the table.
+HILL_PRESETS: dict[str, HillGeometry] = {
+    "K120": HillGeometry(95.0, 34.0, 105.0, 6.65, 11.0, 0),
+    "K90": HillGeometry(82.0, 34.0, 90.0, 6.25, 11.5, 0),
+    "HS140": HillGeometry(88.65 - 105.0 * math.radians(34.0 - 11.3) - 6.5, 34.0, 105.0, 6.5, 11.3, 0),
+}
+
+
+class Track:
+    """Evaluated in-run profile.
+
+    Attributes:
+        gamma, alpha: straight and table slopes below horizontal (rad).
+        curve_length: arc length of the transition, E1 to E2 (m).
+        edge: arc length of the take-off edge from E1 (m).
+        e1, e2: world positions of E1 and E2 (m), origin at the edge.
+    """
+
+    def __init__(self, geometry: HillGeometry):
+        g = geometry
+        for name, value, low in (("straight_length", g.straight_length, 0.0), ("curve_radius", g.curve_radius, 0.0),
+                                 ("table_length", g.table_length, 0.0)):
+            if not value > low:
+                raise ParameterError(name, value, "(0, inf)", "must be positive")
+        if not 0.0 <= g.table_angle < g.straight_angle:
+            raise ParameterError("table_angle", g.table_angle, f"[0, {g.straight_angle:g})",
+                                "the table must be flatter than the first straight")
+        if g.straight_angle >= 90.0:
+            raise ParameterError("straight_angle", g.straight_angle, "(table_angle, 90)", "must be below vertical")
+        if g.profile not in (0, 1):
+            raise ParameterError("profile", g.profile, "{0, 1}", "0 = circle, 1 = cubic parabola")
+        self.geometry = g
+        self.gamma = math.radians(g.straight_angle)
+        self.alpha = math.radians(g.table_angle)
+        self.radius = g.curve_radius
+        self.cubic = g.profile == 1
+        delta = self.gamma - self.alpha
+        theta0 = -self.gamma
+        self.t0 = (math.cos(theta0), math.sin(theta0))
+        self.n0 = (-self.t0[1], self.t0[0])
+        if self.cubic:
+            self.d = 2.0 * self.radius * math.sin(delta) * math.cos(delta) ** 2
+            self.c = math.tan(delta) / (3.0 * self.d**2)
+            self._build_cubic_table()
+            self.curve_length = float(self._arc(self.d))
+            e2_local = (self.d * self.t0[0] + self.c * self.d**3 * self.n0[0],
+                        self.d * self.t0[1] + self.c * self.d**3 * self.n0[1])
+        else:
+            self.curve_length = self.radius * delta
+            # Circle centre relative to E1, on the left (up) normal of the straight.
+            self._centre_local = (self.radius * self.n0[0], self.radius * self.n0[1])
+            theta_end = -self.alpha
+            e2_local = (self._centre_local[0] + self.radius * math.sin(theta_end),
+                        self._centre_local[1] - self.radius * math.cos(theta_end))
+        self.edge = self.curve_length + g.table_length
+        # World frame: origin at the take-off edge.
+        ta = (math.cos(-self.alpha), math.sin(-self.alpha))
+        edge_local = (e2_local[0] + g.table_length * ta[0], e2_local[1] + g.table_length * ta[1])
+        self.e1 = (-edge_local[0], -edge_local[1])
+        self.e2 = (e2_local[0] + self.e1[0], e2_local[1] + self.e1[1])
+        self.table_tangent = ta
+        if not self.cubic:
+            self.centre = (self._centre_local[0] + self.e1[0], self._centre_local[1] + self.e1[1])
+        self.top = -g.straight_length
+
+    # -- cubic parabola: arc length <-> xi ---------------------------------------------------
+    def _speed(self, xi):
+        return np.sqrt(1.0 + 9.0 * self.c**2 * np.asarray(xi) ** 4)
+
+    def _arc(self, xi):
+        """Exact arc length from E1 to abscissa xi (m; scalar or array), 8 panels of 40-point
+        Gauss-Legendre (exact to round-off for this polynomial-like integrand)."""
+        nodes, weights = np.polynomial.legendre.leggauss(40)
+        xi = np.asarray(xi, dtype=float)
+        edges = np.linspace(0.0, 1.0, 9)
+        mids = 0.5 * (edges[:-1] + edges[1:])[:, None] + 0.0625 * nodes[None, :]  # (8, 40) on [0, 1]
+        u = xi[..., None, None] * mids
+        return xi * 0.0625 * np.einsum("...pk,k->...", self._speed(u), weights)
+
+    def _build_cubic_table(self) -> None:
+        # Hermite table of xi(sigma) with exact node values (Newton on the exact arc length)
+        # and exact slopes; spacing 0.25 m keeps the interpolation error below 1e-10 m. The
+        # range extends past both ends for the analytic continuation inside a solver step.
+        h = 0.25
+        length = float(self._arc(self.d))
+        s_nodes = np.arange(-0.1 * length, 1.1 * length + h, h)
+        xi = s_nodes.copy()
+        for _ in range(30):
+            dx = (self._arc(xi) - s_nodes) / self._speed(xi)
+            xi -= dx
+            if np.max(np.abs(dx)) < 1e-13:
+                break
+        self._cub_s0, self._cub_h = float(s_nodes[0]), h
+        self._cub_xi = [float(v) for v in xi]
+        self._cub_dxi = [float(v) for v in 1.0 / self._speed(xi)]
+        self._cub_n = len(s_nodes)
+        self._cub_xi_arr, self._cub_dxi_arr = np.array(self._cub_xi), np.array(self._cub_dxi)
+
+    def cubic_xi(self, sigma):
+        """Abscissa xi (m) of the cubic at arc length sigma from E1 (m; float or array)."""
+        h = self._cub_h
+        u = (sigma - self._cub_s0) / h
+        if isinstance(u, np.ndarray):
+            i = np.clip(u.astype(int), 0, self._cub_n - 2)
+            x0, x1 = self._cub_xi_arr[i], self._cub_xi_arr[i + 1]
+            m0, m1 = self._cub_dxi_arr[i] * h, self._cub_dxi_arr[i + 1] * h
+        else:
+            i = min(max(int(u), 0), self._cub_n - 2)
+            x0, x1 = self._cub_xi[i], self._cub_xi[i + 1]
+            m0, m1 = self._cub_dxi[i] * h, self._cub_dxi[i + 1] * h
+        tau = u - i
+        t2 = tau * tau
+        t3 = t2 * tau
+        return ((2 * t3 - 3 * t2 + 1) * x0 + (t3 - 2 * t2 + tau) * m0 + (-2 * t3 + 3 * t2) * x1
+                + (t3 - t2) * m1)
+
+    # -- evaluation -------------------------------------------------------------------------
+    def piece_of(self, sigma: float) -> int:
+        """Piece index at arc length sigma: 0 straight, 1 curve, 2 table (E1, E2 belong to the next)."""
+        if sigma < 0.0:
+            return STRAIGHT
+        return CURVE if sigma < self.curve_length else TABLE
+
+    def point(self, piece: int, sigma):
+        """Track point of a piece, continued analytically beyond the piece's range.
+
+        Args:
+            piece: 0 straight, 1 curve, 2 table.
+            sigma: arc length from E1 (m); a float, or a numpy array for vectorised use.
+
+        Returns ``(x, y, cos_theta, sin_theta, kappa)``: position (m), unit tangent (downhill)
+        and signed curvature d(theta)/d(sigma) (1/m, > 0 where the track bends upward).
+        """
+        if piece == STRAIGHT:
+            c, s = self.t0
+            return self.e1[0] + sigma * c, self.e1[1] + sigma * s, c + 0.0 * sigma, s + 0.0 * sigma, 0.0 * sigma
+        if piece == TABLE:
+            c, s = self.table_tangent
+            u = sigma - self.curve_length
+            return self.e2[0] + u * c, self.e2[1] + u * s, c + 0.0 * sigma, s + 0.0 * sigma, 0.0 * sigma
+        xp = np if isinstance(sigma, np.ndarray) else math
+        if not self.cubic:
+            r = self.radius
+            theta = -self.gamma + sigma / r
+            c, s = xp.cos(theta), xp.sin(theta)
+            return self.centre[0] + r * s, self.centre[1] - r * c, c, s, 1.0 / r + 0.0 * sigma
+        xi = self.cubic_xi(sigma)
+        cc = self.c
+        eta = cc * xi**3
+        slope = 3.0 * cc * xi * xi
+        norm = xp.sqrt(1.0 + slope * slope)
+        (t0x, t0y), (n0x, n0y) = self.t0, self.n0
+        cx, cy = (t0x + slope * n0x) / norm, (t0y + slope * n0y) / norm
+        kappa = 6.0 * cc * xi / norm**3
+        return self.e1[0] + xi * t0x + eta * n0x, self.e1[1] + xi * t0y + eta * n0y, cx, cy, kappa
+
+    def at(self, sigma: float) -> tuple[float, float, float, float, float]:
+        """Track point at arc length sigma on the piece that holds it (see :meth:`point`)."""
+        return self.point(self.piece_of(sigma), sigma)
+
+    def tangent_angle(self, sigma: float) -> float:
+        """Tangent angle theta (rad, counter-clockwise from +x) at arc length sigma."""
+        _, _, c, s, _ = self.at(sigma)
+        return math.atan2(s, c)
+
+    def toe_sigma_with_back_at(self, sigma_back: float, chord: float) -> float:
+        """Arc length of the toe when the back contact, ``chord`` behind along a straight
+        line, sits at ``sigma_back``: solves |P(sigma) - P(sigma_back)| = chord, sigma > sigma_back."""
+        xb, yb = self.at(sigma_back)[:2]
+
+        def gap(s):
+            x, y = self.at(s)[:2]
+            return math.hypot(x - xb, y - yb) - chord
+
+        from scipy.optimize import brentq
+
+        return brentq(gap, sigma_back + 0.5 * chord, sigma_back + 1.5 * chord, xtol=1e-14, rtol=1e-15)
+
+    def profile_xy(self, start: float | None = None, step: float = 0.25) -> np.ndarray:
+        """Track polyline from ``start`` (default: top of the straight) to the edge, shape (n, 2) (m)."""
+        start = self.top if start is None else start
+        sig = np.append(np.arange(start, self.edge, step), self.edge)
+        return np.array([self.at(s)[:2] for s in sig])
