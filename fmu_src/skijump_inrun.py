@@ -116,7 +116,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self.model.advance(current_time + step_size - self.start_time)
             self._out = self.model.outputs()
         except InputError as err:
-            self._error(f"step from t = {current_time!r} s rejected, state unchanged: {err}")
+            self._error(f"do_step from t = {current_time!r} s: {err}")
             return False
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
             self._error(f"step from t = {current_time!r} s failed: {type(err).__name__}: {err}")

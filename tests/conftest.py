@@ -209,3 +209,75 @@ def relative_gap(a, b) -> float:
 @pytest.fixture(scope="session")
 def gap():
     return relative_gap
+
+
+# --- other importers, each run in a child process (a crash there must not take pytest down) --------------
+LIBCOSIM_DRIVER = """
+import json, sys
+from libcosimpy.CosimEnums import CosimExecutionState, CosimVariableType
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
+from libcosimpy.CosimSlave import CosimLocalSlave
+
+args = json.loads(sys.argv[1])
+log_output_level(CosimLogLevel.WARNING)
+execution = CosimExecution.from_step_size(step_size=round(args["step"] * 1e9))
+index = execution.add_local_slave(local_slave=CosimLocalSlave(fmu_path=args["fmu"], instance_name="jumper"))
+variables = {v.name.decode(): v for v in execution.slave_variables(index)}
+for name, value in {**args["parameters"], **args["inputs"]}.items():
+    v = variables[name]
+    if v.type == CosimVariableType.INTEGER.value:
+        execution.integer_initial_value(index, v.reference, int(value))
+    else:
+        execution.real_initial_value(index, v.reference, float(value))
+observer = CosimObserver.create_last_value()
+execution.add_observer(observer=observer)
+ok = execution.simulate_until(target_time=round(args["stop"] * 1e9))
+names = ["takeoff_speed", "takeoff_time", "distance"]
+values = observer.last_real_values(index, [variables[n].reference for n in names])
+status = execution.status()
+print(json.dumps({"ok": bool(ok), "state": CosimExecutionState(status.state).name, "time": status.current_time * 1e-9,
+                  **dict(zip(names, values))}))
+"""
+
+ECOS_DRIVER = """
+import json, sys
+from ecospy import EcosSimulation, EcosSimulationStructure
+
+args = json.loads(sys.argv[1])
+structure = EcosSimulationStructure()
+structure.add_model("jumper", args["fmu"])
+structure.add_parameter_set("scenario", {f"jumper::{k}": v for k, v in args["parameters"].items()})
+with EcosSimulation(structure=structure, step_size=args["step"]) as sim:
+    ok = sim.init(parameter_set="scenario")
+    for name, value in args["inputs"].items():
+        sim.set_real(f"jumper::{name}", float(value))
+    sim.step_until(args["stop"])
+    result = {n: sim.get_real(f"jumper::{n}") for n in ("takeoff_speed", "takeoff_time", "distance")}
+    result.update(ok=bool(ok), time=sim.get_time())
+    sim.terminate()
+print(json.dumps(result))
+"""
+
+
+def run_importer(tool: str, fmu: str, parameters=None, inputs=None, stop=9.0, step=1e-3) -> dict:
+    """Run the FMU in libcosimpy or ecospy in a child process; return its JSON result plus stderr and rc."""
+    import importlib.util
+    import json
+
+    if importlib.util.find_spec(tool) is None:  # not imported here: ecospy needs LD_LIBRARY_PATH at start-up
+        pytest.skip(f"{tool} is not installed")
+    driver = {"libcosimpy": LIBCOSIM_DRIVER, "ecospy": ECOS_DRIVER}[tool]
+    env = build_env()
+    if tool == "ecospy":  # ecospy's binaries need the venv's libtbb (pip install tbb)
+        lib = str(Path(sys.executable).resolve().parent.parent / "lib")
+        venv_lib = str(Path(sys.prefix) / "lib")
+        env["LD_LIBRARY_PATH"] = os.pathsep.join(p for p in (venv_lib, lib, env.get("LD_LIBRARY_PATH")) if p)
+    args = {"fmu": fmu, "parameters": parameters or {}, "inputs": inputs or {}, "stop": stop, "step": step}
+    proc = subprocess.run([sys.executable, "-c", driver, json.dumps(args)], capture_output=True, text=True,
+                          env=env, timeout=300, check=False)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    result = json.loads(lines[-1]) if lines else {}
+    result.update(returncode=proc.returncode, stderr=proc.stderr, stdout=proc.stdout)
+    return result

@@ -1,0 +1,132 @@
+"""Invalid parameters and non-finite inputs: an error status and a message, never a crash.
+
+pythonfmu 0.7.0 ignores the return value of ``exit_initialization_mode`` (only an exception changes
+the status, and that becomes fmi2Fatal), so an invalid parameter is reported there by a log message
+with status fmi2Error, and the instance then refuses every ``fmi2DoStep`` with fmi2Discard and the same
+message. Importers that stop on a refused step (fmpy, libcosimpy) therefore stop before t = 0 + dt.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import numpy as np
+import pytest
+from conftest import K120_HRS, ROOT, run_importer
+
+from skijump_fmu import simulate
+from skijump_fmu.interface import BY_NAME, OUTPUT_NAMES
+
+OK, DISCARD, ERROR, FATAL = 0, 2, 3, 4
+
+# (parameters, blamed parameter, texts the message must contain)
+BAD_PARAMETERS = {
+    "out of range": ({"c_d": -1.0}, "c_d", ["-1", BY_NAME["c_d"].valid_range]),
+    "not finite": ({"body_mass": math.nan}, "body_mass", ["nan", BY_NAME["body_mass"].valid_range]),
+    "integer out of range": ({"profile": 2}, "profile", ["2", BY_NAME["profile"].valid_range]),
+    "inconsistent geometry": ({"straight_length": 50.0}, "start_distance", ["70", "straight_length = 50"]),
+    "posture below the track": ({"ankle_angle_start": 170.0, "knee_angle_start": 20.0}, "hip_angle_start",
+                                ["32", "below the track"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_PARAMETERS))
+def test_invalid_parameter_is_an_error_with_a_message(make_slave, case):
+    parameters, name, texts = BAD_PARAMETERS[case]
+    slave = make_slave()
+    status = slave.initialize(parameters)
+    assert status in (OK, ERROR), f"exitInitializationMode returned status {status}"
+    errors = slave.errors()
+    assert errors, slave.messages
+    assert f"parameter {name}" in errors[0]
+    for text in texts:
+        assert text in errors[0], (text, errors[0])
+    # the instance refuses to simulate, with the same message, and the process carries on
+    assert slave.do_step(1e-3) == DISCARD
+    assert errors[0] in slave.errors()[-1]
+    assert not [m for s, _, m in slave.messages if s == FATAL]
+
+
+def test_valid_instance_after_invalid_ones(make_slave, fmpy_k120_1ms):
+    """The process survived the invalid cases above and still simulates correctly."""
+    bad = make_slave("bad")
+    bad.initialize({"c_d": -1.0})
+    good = make_slave("good")
+    assert good.initialize(K120_HRS) == OK
+    good.run_to(0.5)
+    assert good.get("distance") == fmpy_k120_1ms["distance"][500]
+
+
+def test_fmpy_simulate_fmu_stops_at_t0_with_the_message(fmu):
+    from fmpy import simulate_fmu
+
+    messages = []
+
+    def logger(env, instance, status, category, message):
+        messages.append((status, message.decode()))
+
+    result = simulate_fmu(fmu, stop_time=1.0, output_interval=1e-3, start_values={"c_d": -1.0}, logger=logger,
+                          debug_logging=True)
+    assert result["time"][-1] == 0.0 and np.all(result["distance"] == 0.0)  # fmpy stopped at the refused step
+    assert any(status == ERROR and "parameter c_d = -1" in m for status, m in messages), messages
+
+
+@pytest.mark.parametrize("value", [math.nan, math.inf, -math.inf])
+@pytest.mark.parametrize("name", ["wind_x", "knee_moment_offset"])
+def test_non_finite_input_rejects_the_step_and_keeps_the_state(make_slave, name, value, gap):
+    slave = make_slave()
+    assert slave.initialize(K120_HRS) == OK
+    slave.run_to(1.0)
+    before = [slave.get(n) for n in OUTPUT_NAMES]
+    state_time = slave.time
+    slave.set(**{name: value})
+    assert slave.do_step(1e-3) == DISCARD
+    assert slave.time == state_time
+    assert [slave.get(n) for n in OUTPUT_NAMES] == before
+    message = slave.errors()[-1]
+    assert name in message and repr(value) in message and "unchanged" in message
+    # the state really is unchanged: with the input back at 0 the run continues as if nothing happened
+    slave.set(**{name: 0.0})
+    slave.run_to(1.2)
+    core = simulate(parameters=K120_HRS, stop_time=1.2, output_interval=1e-3)
+    for output in OUTPUT_NAMES:
+        assert gap([slave.get(output)], [core[output][-1]]) <= 1e-12, output
+
+
+def test_adapter_never_raises_and_escapes_percent():
+    """The adapter class itself, without FMI: failures become log messages, '%' is escaped for printf."""
+    spec = importlib.util.spec_from_file_location("skijump_inrun_adapter", ROOT / "fmu_src" / "skijump_inrun.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    slave = module.skijump_inrun(instance_name="direct")
+    slave.model.parameters["c_d"] = -1.0
+    assert slave.exit_initialization_mode() is False
+    assert slave.do_step(0.0, 1e-3) is False
+    slave._set_fmu_state(slave._fmu_state_from_bytes(b"not a pickle"))
+    slave._error("100% sure")
+    messages = [m.msg for m in slave.log_queue]
+    assert "initialisation failed" in messages[0] and "c_d" in messages[0]
+    assert "not a skijump_inrun FMU state" in messages[-2]
+    assert messages[-1] == "100%% sure"
+    assert all(m.status == 3 for m in slave.log_queue)
+
+
+@pytest.mark.parametrize("tool", ["libcosimpy", "ecospy"])
+def test_invalid_parameter_in_other_importers(fmu, tool):
+    result = run_importer(tool, fmu, parameters={"c_d": -1.0}, stop=0.5)
+    assert result["returncode"] == 0, result["stderr"][-2000:]
+    assert result["takeoff_speed"] == 0.0 and result["distance"] == 0.0  # nothing was simulated
+    if tool == "libcosimpy":  # libcosim prints FMU log messages and stops the execution
+        assert result["ok"] is False and "ERROR" in result["state"]
+        log = result["stdout"] + result["stderr"]
+        assert "parameter c_d = -1" in log and "valid range" in log
+
+
+@pytest.mark.parametrize("tool", ["libcosimpy", "ecospy"])
+def test_non_finite_input_in_other_importers(fmu, tool):
+    result = run_importer(tool, fmu, inputs={"wind_x": math.nan}, stop=0.5)
+    assert result["returncode"] == 0, result["stderr"][-2000:]
+    if tool == "libcosimpy":
+        assert result["ok"] is False
+        assert "input wind_x = nan is not finite" in result["stdout"] + result["stderr"]
