@@ -65,6 +65,8 @@ SUMMARY_SPEC: dict[str, tuple[str, str]] = {
        for j in JOINTS},
     **{f"{j}_max_rate_E2": ("N.m/s", f"largest |d{j}_moment/dt| around E2, within constant contact")
        for j in JOINTS},
+    **{f"{j}_max_jump_E1": ("N.m", f"largest step of the {j} moment at a contact event around E1") for j in JOINTS},
+    **{f"{j}_max_jump_E2": ("N.m", f"largest step of the {j} moment at a contact event around E2") for j in JOINTS},
     "knee_rate_over_capacity": ("1", "knee max rate / bilateral capacity 4000 N.m/s"),
     "ankle_rate_over_capacity": ("1", "ankle max rate / bilateral capacity 1200 N.m/s"),
     "energy_balance_error": ("J", "max |E(0) - E(t) - dissipated(t)| up to take-off"),
@@ -77,6 +79,7 @@ HEADLINE_KEYS = ("takeoff_speed", "takeoff_speed_kmh", "inrun_time", "max_drag",
                  "normal_force_ratio", "knee_moment_ratio", "cop_arm_min", "moment_total_min_curve",
                  "angular_momentum_curve_mean", "ankle_max_change_10ms_E1", "knee_max_change_10ms_E1",
                  "hip_max_change_10ms_E1", "ankle_max_change_10ms_E2", "hip_max_change_10ms_E2",
+                 "ankle_max_jump_E1", "knee_max_jump_E1", "hip_max_jump_E1",
                  "knee_max_rate_E1", "ankle_max_rate_E1", "knee_rate_over_capacity", "ankle_rate_over_capacity",
                  "energy_balance_error")
 
@@ -91,6 +94,12 @@ def segment_rates(time: np.ndarray, value: np.ndarray, contact_events: np.ndarra
         if len(seg) >= 2:
             rate[seg] = np.gradient(value[seg], time[seg])
     return rate
+
+
+def event_jumps(value: np.ndarray, contact_events: np.ndarray) -> np.ndarray:
+    """|value[i+1] - value[i]| across each sample pair where ``contact_events`` changes (one per change)."""
+    idx = np.flatnonzero(np.diff(contact_events) != 0)
+    return np.abs(value[idx + 1] - value[idx])
 
 
 def max_change_within(time: np.ndarray, value: np.ndarray, window: float = 0.01) -> float:
@@ -200,9 +209,12 @@ def summarize(res: np.ndarray, parameters: dict | None = None) -> dict:
             w = _window(res, ev[name])
             if np.count_nonzero(w) >= 2:
                 s[f"{j}_max_change_10ms_{name}"] = max_change_within(t[w], m[w])
+                jumps = event_jumps(m[w], ce[w])
+                s[f"{j}_max_jump_{name}"] = float(jumps.max()) if len(jumps) else 0.0
                 s[f"{j}_max_rate_{name}"] = _f(np.nanmax(rate[w])) if np.any(np.isfinite(rate[w])) else math.nan
     for j in RTD_PER_LEG:
-        peak = np.nanmax([s[f"{j}_max_rate_E1"], s[f"{j}_max_rate_E2"]])
+        both = [s[f"{j}_max_rate_E1"], s[f"{j}_max_rate_E2"]]
+        peak = max(both) if all(math.isfinite(b) for b in both) else math.nan
         s[f"{j}_rate_over_capacity"] = _div(peak, capacity_rate(j))
     e0 = res["mechanical_energy"][0]
     s["energy_balance_error"] = _f(np.max(np.abs(e0 - res["mechanical_energy"][live] - res["dissipated_energy"][live])))

@@ -123,7 +123,7 @@ class FmuRunner:
 
         def logger(component, instance_name, status, category, message):
             text = message.decode("utf-8", "replace") if isinstance(message, bytes) else str(message)
-            if status >= 2:  # discard, error, fatal
+            if status >= 2:  # discard, error, fatal (warnings are not failures)
                 messages.append(text)
 
         outputs = [n for n, v in self.variables.items() if v.causality == "output"]
@@ -143,6 +143,12 @@ class FmuRunner:
         except Exception as err:  # fmpy raises plain Exception / FMICallException
             log = "; ".join(dict.fromkeys(messages))
             raise SimulationError(f"{err}{': ' + log if log else ''}") from err
+        # A rejected step (fmi2Discard, e.g. after invalid parameters) ends fmpy's run quietly: the error-status
+        # log message and the short result are the only signs, so check both.
+        t_end = float(result["time"][-1]) if len(result) else float(start_time)
+        if messages or t_end < float(stop_time) - 0.5 * float(output_interval):
+            log = "; ".join(dict.fromkeys(messages)) or "no log message"
+            raise SimulationError(f"FMU stopped at t = {t_end:g} s of {float(stop_time):g} s: {log}")
         return result
 
 

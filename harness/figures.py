@@ -160,6 +160,7 @@ def figure2(res, parameters, title=""):
             ax.plot(x[i], y[i], "o", mfc="none", mec="k", ms=12)
             ax.annotate(name, (x[i], y[i]), xytext=(8, 8), textcoords="offset points", fontsize=10)
     ax.set_aspect("equal")
+    ax.set_ylim(min(y) - 4.0, max(y) + 10.0)
     ax.set_xlabel("x (m), origin at the take-off edge")
     ax.set_ylabel("y (m)")
     ax.set_title(title or "In-run: profile, time dots and normal force")
@@ -175,16 +176,16 @@ def figure2(res, parameters, title=""):
         w = np.flatnonzero((res["time"] >= te) & (res["time"] <= te + 0.1))
         before = int(np.searchsorted(res["time"], te - 0.05))
         crit = int(w[pick(cop[w])]) if len(w) else before
-        draw_stick(axi, res[before], parameters, color="0.6", alpha=0.8, forces=True,
-                   label=f"t = {res['time'][before]:.3f} s (before {name})")
-        draw_stick(axi, res[crit], parameters, color="k", forces=True,
-                   label=f"t = {res['time'][crit]:.3f} s, CoP {cop[crit]:.2f} m behind toe")
-        xs = res["x_toe"][max(0, before - 400):crit + 400]
-        ys = res["y_toe"][max(0, before - 400):crit + 400]
-        axi.plot(xs, ys, color="k", lw=0.8)
-        cx, cy = res["x_toe"][crit], res["y_toe"][crit]
-        axi.set_xlim(cx - 2.4, cx + 1.2)
-        axi.set_ylim(cy - 1.0, cy + 1.6)
+        pb = draw_stick(axi, res[before], parameters, color="0.6", alpha=0.8, forces=True,
+                        label=f"t = {res['time'][before]:.3f} s: before {name}")
+        pc = draw_stick(axi, res[crit], parameters, color="k", forces=True,
+                        label=f"t = {res['time'][crit]:.3f} s: CoP {cop[crit]:.2f} m behind toe")
+        lo_i, hi_i = max(0, before - 400), min(len(res), crit + 400)
+        axi.plot(res["x_toe"][lo_i:hi_i], res["y_toe"][lo_i:hi_i], color="k", lw=0.8)
+        pts = np.array([v for d in (pb, pc) for k, v in d.items() if k not in ("u", "n")])
+        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+        axi.set_xlim(x0 - 0.3, x1 + 0.3)
+        axi.set_ylim(y0 - 0.4, y1 + 0.5)
         axi.set_aspect("equal")
         axi.plot([], [], color="tab:red", label="normal force at CoP (1 m per 1000 N)")
         axi.plot([], [], color="tab:brown", label="snow friction")
@@ -287,8 +288,17 @@ def figure_rates(runs):
             w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER)
             tr = 1000 * (res["time"][w] - te)
             for row, j in enumerate(JOINTS):
-                r = np.abs(segment_rates(res["time"], res[f"{j}_moment"], res["contact_events"]))[w]
-                axes[row, col].plot(tr, r, color=c, lw=1.5, label=label)
+                m = res[f"{j}_moment"]
+                r = np.abs(segment_rates(res["time"], m, res["contact_events"]))[w]
+                axes[row, col].plot(tr, np.maximum(r, 1.0), color=c, lw=1.5, label=label)
+                ce = res["contact_events"][w]
+                steps = np.flatnonzero(np.diff(ce) != 0)
+                for n_s, i in enumerate(steps):
+                    jump = abs(m[w][i + 1] - m[w][i])
+                    axes[row, col].axvline(tr[i + 1], color=c, lw=0.8, alpha=0.5)
+                    axes[row, col].text(tr[i + 1], 0.97 - 0.09 * (n_s + k * len(steps)), f" step {jump:.0f} N·m",
+                                        transform=axes[row, col].get_xaxis_transform(), fontsize=7, color=c,
+                                        va="top")
     from harness.analysis import max_change_within
 
     width = 0.8 / max(1, len(runs))
@@ -312,24 +322,27 @@ def figure_rates(runs):
                 ax.axhline(cap, color="tab:orange", lw=2, ls="--",
                            label=f"capacity {cap:.0f} N·m/s (2 × {RTD_PER_LEG[j]:.0f} per leg)")
             else:
-                ax.text(0.02, 0.9, "no capacity value in MODEL.md §9", transform=ax.transAxes, fontsize=8)
+                ax.text(0.02, 0.3, "no capacity value in MODEL.md §9", transform=ax.transAxes, fontsize=8)
+            ax.set_yscale("log")
+            ax.set_ylim(1.0, 1e5)
             ax.set_ylabel(f"|d {j} moment/dt| (N·m/s)")
             ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, loc="upper right")
+            ax.legend(fontsize=7, loc="lower right")
         bx = axes[row, 2]
         if cap:
             bx.axhline(cap * 0.01, color="tab:orange", lw=2, ls="--", label=f"capacity in 10 ms: {cap * 0.01:.0f} N·m")
         bx.set_xticks([0, 1], ["around E1", "around E2"])
         bx.set_ylabel(f"largest {j} change in 10 ms (N·m)")
         bx.grid(alpha=0.3, axis="y")
-        bx.legend(fontsize=7)
+        bx.legend(fontsize=7, loc="lower right")
     axes[0, 0].set_title("around E1 (curve entrance)")
     axes[0, 1].set_title("around E2 (curve exit)")
     axes[0, 2].set_title("paper's metric")
     axes[-1, 0].set_xlabel("time relative to E1 (ms)")
     axes[-1, 1].set_xlabel("time relative to E2 (ms)")
     fig.suptitle("Rate of joint-moment change needed to hold the posture vs human capacity (bilateral)\n"
-                 "rates differenced within constant contact only; jumps at contact events are in the 10-ms metric",
+                 "rates differenced within constant contact only (log scale, floored at 1 N·m/s); vertical lines: "
+                 "contact events, where the moment steps (an unbounded rate); the 10-ms metric spans them",
                  fontsize=10)
     fig.tight_layout()
     return fig

@@ -72,7 +72,7 @@ def write_result_csv(res: np.ndarray, path: Path) -> None:
     names = res.dtype.names
     cols = np.column_stack([np.asarray(res[n], dtype=float) for n in names])
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.10g}" for v in row) for row in cols]
+    lines += [",".join(f"{v:.12g}" for v in row) for row in cols]
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 

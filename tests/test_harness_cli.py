@@ -1,0 +1,148 @@
+"""The harness CLI end to end through the built FMU: numbers in the CSV and JSON, not just exit codes."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def cli(tmp_path: Path, fmu: str, *args: str) -> subprocess.CompletedProcess:
+    """Run ``python -m harness ...`` in ``tmp_path`` (never the working tree); check the exit code."""
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu, "MPLBACKEND": "Agg",
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    return subprocess.run([sys.executable, "-m", "harness", *args], cwd=tmp_path, env=env, capture_output=True,
+                          text=True, check=True, timeout=600)
+
+
+def read_csv(path: Path) -> np.ndarray:
+    return np.genfromtxt(path, delimiter=",", names=True, dtype=float)
+
+
+@pytest.fixture(scope="module")
+def hrs_run(tmp_path_factory, fmu):
+    """`run k120-hrs` with every figure and the GIF, into the default ./results/k120-hrs."""
+    cwd = tmp_path_factory.mktemp("run")
+    proc = cli(cwd, fmu, "run", "k120-hrs")
+    out = cwd / "results" / "k120-hrs"
+    return proc, out, json.loads((out / "summary.json").read_text()), read_csv(out / "k120-hrs.csv")
+
+
+def test_run_writes_every_output_by_name(hrs_run, fmu):
+    from fmpy import read_model_description
+
+    _, out, doc, res = hrs_run
+    outputs = [v.name for v in read_model_description(fmu).modelVariables if v.causality == "output"]
+    assert res.dtype.names[0] == "time"
+    assert set(outputs) <= set(res.dtype.names)
+    assert len(res) == 9001  # 0 .. 9 s every 1 ms
+    np.testing.assert_allclose(np.diff(res["time"]), 1e-3, atol=1e-9)
+    assert doc["result_csv"] == "k120-hrs.csv"
+    assert doc["scenario"]["parameters"]["start_distance"] == 70.0
+
+
+def test_run_summary_agrees_with_its_csv(hrs_run):
+    _, _, doc, res = hrs_run
+    s = doc["summary"]
+    assert s["took_off"] is True
+    assert s["takeoff_speed"] == pytest.approx(res["takeoff_speed"][-1], abs=1e-8)
+    assert s["inrun_time"] == pytest.approx(res["takeoff_time"][-1], abs=1e-8)
+    live = res["time"] <= s["inrun_time"]
+    assert s["max_drag"] == pytest.approx(res["drag_force"][live].max(), rel=1e-8)
+    i1 = np.flatnonzero(res["phase"] >= 1)[0]
+    assert s["time_E1"] == pytest.approx(res["time"][i1])
+    assert s["normal_force_straight"] == pytest.approx(res["normal_force"][i1 - 1], rel=1e-8)
+    assert s["normal_force_ratio"] == pytest.approx(s["normal_force_curve_end"] / s["normal_force_straight"])
+
+
+def test_run_reproduces_the_papers_hrs_numbers(hrs_run):
+    """MODEL.md section 8, with the tolerances the project states (HRS reproduced tightly)."""
+    proc, _, doc, _ = hrs_run
+    s, paper = doc["summary"], doc["paper"]
+    assert paper["takeoff_speed"] == 24.2 and paper["inrun_time"] == 7.64
+    assert s["takeoff_speed"] == pytest.approx(24.2, abs=0.75)
+    assert s["inrun_time"] == pytest.approx(7.64, rel=0.05)
+    assert s["normal_force_straight"] == pytest.approx(515.0, rel=0.03)
+    assert s["normal_force_curve_end"] == pytest.approx(970.0, rel=0.05)
+    assert s["cop_arm_straight"] > 0 and s["moment_air_straight"] < 0 and s["moment_friction_straight"] < 0
+    assert s["energy_balance_error"] < 1e-3 * abs(s["takeoff_speed"]) ** 2 * 65
+    # the printed table puts the harness value beside the paper's
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("inrun_time "))
+    assert f"{s['inrun_time']:.2f}" in line and "7.64" in line
+
+
+def test_run_rates_are_differenced_within_constant_contact(hrs_run):
+    from harness.analysis import event_jumps, max_change_within, segment_rates
+
+    _, _, doc, res = hrs_run
+    s = doc["summary"]
+    t, m, ce = res["time"], res["ankle_moment"], res["contact_events"]
+    w = (t >= s["time_E1"] - 0.05) & (t <= s["time_E1"] + 0.15)
+    rate = np.abs(segment_rates(t, m, ce))
+    naive = np.abs(np.gradient(m, t))
+    assert s["ankle_max_rate_E1"] == pytest.approx(np.nanmax(rate[w]), rel=1e-5)  # CSV rounding / dt
+    if s["ankle_max_jump_E1"] > 1.0:  # a step at a contact event would read as a huge naive rate
+        assert np.nanmax(naive[w]) > 10 * s["ankle_max_rate_E1"]
+    assert s["ankle_max_jump_E1"] == pytest.approx(event_jumps(m[w], ce[w]).max(), rel=1e-9)
+    assert s["ankle_max_change_10ms_E1"] == pytest.approx(max_change_within(t[w], m[w]), rel=1e-9)
+    assert s["ankle_max_change_10ms_E1"] >= s["ankle_max_jump_E1"] - 1e-9
+
+
+def test_run_writes_readable_figures_and_a_gif(hrs_run):
+    from PIL import Image
+
+    _, out, _, _ = hrs_run
+    for stem in ("fig2_profile", "fig3_moments", "fig4_joint_moments", "fig_moment_rates"):
+        with Image.open(out / f"{stem}.png") as im:
+            assert im.format == "PNG" and im.size[0] >= 800 and im.size[1] >= 500, stem
+            assert len(np.unique(np.asarray(im.convert("L")))) > 20, f"{stem} looks blank"
+    with Image.open(out / "inrun.gif") as gif:
+        assert gif.n_frames >= 50  # one frame per 0.1 s of a ~7.6 s in-run
+
+
+def test_compare_overlays_k120_lrs_and_k90(tmp_path, fmu):
+    out = tmp_path / "cmp"
+    proc = cli(tmp_path, fmu, "run", "k120-lrs", "--compare", "k90-lrs", "--out", str(out), "--no-gif",
+               "--output-interval", "0.002")
+    doc = json.loads((out / "summary.json").read_text())
+    lrs, k90 = doc["summary"], doc["compare"]["k90-lrs"]["summary"]
+    assert (out / "k90-lrs.csv").is_file() and (out / "fig3_compare.png").is_file()
+    assert (out / "fig4_compare.png").is_file() and (out / "fig_moment_rates_compare.png").is_file()
+    k90_csv = read_csv(out / "k90-lrs.csv")
+    assert k90["takeoff_speed"] == pytest.approx(k90_csv["takeoff_speed"][-1], abs=1e-8)
+    # the K90 release distance is chosen so that it takes off about 1.11 m/s slower (MODEL.md section 8)
+    assert lrs["takeoff_speed"] - k90["takeoff_speed"] == pytest.approx(1.11, abs=0.15)
+    # normal forces within a few per cent of each other; LRS drag far below HRS's
+    assert k90["normal_force_curve_end"] == pytest.approx(lrs["normal_force_curve_end"], rel=0.06)
+    assert lrs["max_drag"] < 80.0
+    header = proc.stdout.splitlines()[1]
+    assert "k120-lrs" in header and "k90-lrs" in header
+
+
+def test_target_takeoff_speed_hits_24_2_within_0_01(tmp_path, fmu):
+    out = tmp_path / "solve"
+    cli(tmp_path, fmu, "run", "k120-hrs", "--target-takeoff-speed", "24.2", "--out", str(out), "--no-figures",
+        "--output-interval", "0.01")
+    doc = json.loads((out / "summary.json").read_text())
+    res = read_csv(out / "k120-hrs.csv")
+    assert abs(doc["solve"]["takeoff_speed"] - 24.2) <= 0.01
+    assert abs(res["takeoff_speed"][-1] - 24.2) <= 0.01  # the final run written to the CSV, independently
+    assert doc["scenario"]["parameters"]["start_distance"] == pytest.approx(doc["solve"]["start_distance"])
+    assert 20.0 < doc["solve"]["start_distance"] <= 95.0
+
+
+def test_invalid_parameter_is_reported_by_the_fmu(tmp_path, fmu):
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-m", "harness", "run", "k120-hrs", "--set", "start_distance=120",
+                           "--no-figures", "--out", str(tmp_path / "bad")], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, check=False, timeout=300)
+    assert proc.returncode == 2
+    assert "start_distance" in proc.stderr
+    assert not (tmp_path / "bad" / "summary.json").exists()
