@@ -254,8 +254,9 @@ class RigidDummy:
         m_normal = _cross(rfx, rfy, nfx, nfy) * nf + _cross(rbx, rby, -tby, tbx) * nb
         m_fric = -cf * (_cross(rfx, rfy, tfx, tfy) * nf + _cross(rbx, rby, tbx, tby) * nb)
         n_total = nf + nb
-        drag = (sum(a[0] for a in k["air"]), sum(a[1] for a in k["air"]))
-        lift = (sum(a[2] for a in k["air"]), sum(a[3] for a in k["air"]))
+        air = k["air"]
+        drag = (air[0][0] + air[1][0] + air[2][0] + air[3][0], air[0][1] + air[1][1] + air[2][1] + air[3][1])
+        lift = (air[0][2] + air[1][2] + air[2][2] + air[3][2], air[0][3] + air[1][3] + air[2][3] + air[3][3])
         m = self.mass
         return {
             "x_toe": xf, "y_toe": yf, "speed": v, "sigma_dd": sdd,

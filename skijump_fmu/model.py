@@ -409,9 +409,8 @@ class InrunModel:
             return dict(st["takeoff"])
         if st["cache"] is None:
             out = self._outputs_at(*self._current())
-            for k, v in out.items():  # plain Python scalars for the FMU adapter
-                out[k] = bool(v) if k in ("cop_on_base", "takeoff") else (int(v) if k in ("phase", "contact_events")
-                                                                           else float(v))
+            if st["driven"]:  # numpy scalars -> plain Python scalars for the FMU adapter
+                out = {k: v if isinstance(v, (bool, int)) else float(v) for k, v in out.items()}
             st["cache"] = out
         return dict(st["cache"])
 
