@@ -184,3 +184,19 @@ BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
 PARAMETER_DEFAULTS: dict[str, float | int] = {v.name: v.start for v in PARAMETERS}
 INPUT_NAMES: tuple[str, ...] = tuple(v.name for v in INPUTS)
 OUTPUT_NAMES: tuple[str, ...] = tuple(v.name for v in OUTPUTS)
+
+
+def markdown_table(variables: tuple[Variable, ...] = VARIABLES) -> str:
+    """The variable table as Markdown (for the README), generated from :data:`VARIABLES`."""
+    lines = ["| name | type | causality | variability | start | unit | range | description |",
+             "|---|---|---|---|---|---|---|---|"]
+    for v in variables:
+        start = "" if v.start is None else f"{v.start:g}"
+        rng = "" if v.min is None and v.max is None else v.valid_range
+        lines.append(f"| `{v.name}` | {v.kind} | {v.causality} | {v.variability} | {start} | {v.unit} | {rng} | "
+                     f"{v.description} |")
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    print(markdown_table())
