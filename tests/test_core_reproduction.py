@@ -101,3 +101,20 @@ def test_e1_transient_confined_to_the_base_crossing_window(hrs):
             second = np.abs(np.diff(hrs[name][part], 2))
             jump = np.abs(np.diff(hrs[name][window | part])).max()
             assert second.max() < 1e-3 * max(jump, 1e-9), name  # smooth outside, steps only at events
+
+
+def test_a_ski_length_base_doubles_the_transition_and_halves_the_moment_peak():
+    """The paper's discussion of flexible skis: a change-over of about 70 ms and about twofold
+    attenuation, since the angular momentum to be gained does not depend on the base."""
+    pulses = {}
+    for length in (0.9, 1.8):
+        r = simulate({"contact_length": length}, stop_time=6.0, output_interval=1e-4)
+        t_toe, t_back = event_times(r)[:2]
+        window = (r["time"] >= t_toe) & (r["time"] < t_back)
+        dt = r["time"][1] - r["time"][0]
+        pulses[length] = (t_back - t_toe, r["moment_total"][window].max(), r["moment_total"][window].sum() * dt)
+    (d1, peak1, impulse1), (d2, peak2, impulse2) = pulses[0.9], pulses[1.8]
+    assert d1 == pytest.approx(0.039, abs=0.002) and d2 == pytest.approx(2 * d1, rel=0.02)
+    assert 0.07 <= d2 <= 0.085
+    assert peak2 == pytest.approx(peak1 / 2, rel=0.05)
+    assert impulse2 == pytest.approx(impulse1, rel=0.05)
