@@ -20,6 +20,11 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
+# fmpy is imported at module import (normally on the main thread); harness.sweep also imports this module
+# on each Dask worker's main thread. See harness.sweep for the exit-time abort of processes that ran the
+# FMU on a worker thread.
+import fmpy  # noqa: F401
+import fmpy.simulation  # noqa: F401
 import numpy as np
 
 FMU_ENV = "SKIJUMP_FMU"

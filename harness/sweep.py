@@ -22,6 +22,7 @@ import json
 import logging
 import math
 import os
+import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -156,6 +157,37 @@ def _read_record(path: Path):
         return None
 
 
+def _exit_without_finalization() -> None:
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(0)
+
+
+def _worker_plugin():
+    """A worker plugin: import the FMU backend on the worker's main thread; skip finalization at exit.
+
+    Measured here (pythonfmu 0.7.0, fmpy 0.3.32): a process that ran the FMU on a thread other than the
+    main one (a Dask worker runs tasks on a thread pool) aborts *at exit*, after every result is
+    delivered, with "free(): corrupted unsorted chunks" (the FMU library's exit-time clean-up, after the
+    interpreter's). Worker *processes* therefore end with ``os._exit(0)`` as their last ``atexit`` step.
+    """
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class HarnessWorkerSetup(WorkerPlugin):
+        name = "skijump-harness-worker-setup"
+
+        def setup(self, worker):
+            import atexit
+            import multiprocessing
+
+            import harness.backend  # noqa: F401
+
+            if multiprocessing.parent_process() is not None:  # a worker process, never the user's own
+                atexit.register(_exit_without_finalization)  # registered first: runs last
+
+    return HarnessWorkerSetup()
+
+
 def _local_cluster(workers: int):
     from dask.distributed import LocalCluster
 
@@ -222,6 +254,7 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
                 else:
                     own_cluster = _local_cluster(workers)
                     client = own_client = Client(own_cluster)
+            client.register_plugin(_worker_plugin())
             futures = client.map(run_case, todo, key=[f"skijump-case-{t['case_id']}" for t in todo], pure=False)
             by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
             bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="sweep", unit="case",
