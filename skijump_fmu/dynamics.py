@@ -138,7 +138,16 @@ class RigidDummy:
         for s, (bx, by), th in zip(body.segments, lay["coms"], lay["theta"], strict=True):
             lw = s.length * s.width if s.name != "foot" else 0.0
             self.seg.append((s.mass, s.inertia, bx, by, math.cos(th), math.sin(th), lw, s.depth * s.width))
-        self.joints = (lay["ankle"], lay["knee"], lay["hip"])
+        # Sub-chains above each joint (ankle: leg+thigh+UB; knee: thigh+UB; hip: UB): joint point,
+        # mass, CoM offset from the joint and inertia about the joint (foot frame; rigid posture).
+        self.subchains = []
+        for j, point in enumerate((lay["ankle"], lay["knee"], lay["hip"])):
+            above = self.seg[j + 1:]
+            m_sub = sum(g[0] for g in above)
+            cx_sub = sum(g[0] * (g[2] - point[0]) for g in above) / m_sub
+            cy_sub = sum(g[0] * (g[3] - point[1]) for g in above) / m_sub
+            i_sub = sum(g[1] + g[0] * ((g[2] - point[0]) ** 2 + (g[3] - point[1]) ** 2) for g in above)
+            self.subchains.append((j + 1, point[0], point[1], m_sub, cx_sub, cy_sub, i_sub))
 
     def evaluate(self, config, sigma, v, wind_x, wind_y, full=False):
         """Dynamics at toe coordinate ``sigma`` (m) and speed ``v`` (m/s).
@@ -201,67 +210,52 @@ class RigidDummy:
         return self._outputs(locals())
 
     def _outputs(self, k):
-        """Every output quantity from the evaluated state (SI, rad); ``k`` holds the locals."""
+        """Every output quantity from the evaluated state (SI, rad); ``k`` holds the locals.
+
+        Joint moments from the moment balance of each rigid sub-chain about its lower joint:
+        tau_j = alpha I_j + M_j r_cj x (a_j - g) - sum_k r_kj x F_air,k, with a_j the joint
+        point's acceleration (an independent route from the driven body's 6x6 solve).
+        """
         ux, uy, wx, wy, xf, yf = k["ux"], k["uy"], k["wx"], k["wy"], k["xf"], k["yf"]
-        v, v2, sdd, dphi, ddphi, dphi2 = k["v"], k["v2"], k["sdd"], k["dphi"], k["ddphi"], k["dphi2"]
+        v, v2, sdd, dphi, ddphi = k["v"], k["v2"], k["sdd"], k["dphi"], k["ddphi"]
         tfx, tfy, kf, nfx, nfy = k["tfx"], k["tfy"], k["kf"], k["nfx"], k["nfy"]
-        nf, nb, cf = k["nf"], k["nb"], self.c_f
+        nf, nb, cf, air = k["nf"], k["nb"], self.c_f, k["air"]
         cx, cy = self.cx, self.cy
         xp = np if isinstance(v, np.ndarray) else math
         alpha = dphi * sdd + ddphi * v2
         omega = dphi * v
-
-        def world(bx, by):
-            return xf + bx * ux + by * wx, yf + bx * uy + by * wy
-
-        def accel(bx, by):
-            px, py = bx * wx - by * ux, bx * wy - by * uy
-            qx, qy = bx * ux + by * wx, bx * uy + by * wy
-            return ((tfx + dphi * px) * sdd + (kf * nfx + ddphi * px - dphi2 * qx) * v2,
-                    (tfy + dphi * py) * sdd + (kf * nfy + ddphi * py - dphi2 * qy) * v2)
-
-        xc, yc = world(cx, cy)
+        # Toe acceleration and the rotation terms shared by every body point.
+        atx, aty = tfx * sdd + kf * nfx * v2, tfy * sdd + kf * nfy * v2
+        taus = []
+        for first, bjx, bjy, m_sub, dcx, dcy, i_sub in self.subchains:
+            # a_j = a_toe + alpha (J r) - omega^2 r, r = b_j rotated to the world.
+            rx, ry = bjx * ux + bjy * wx, bjx * uy + bjy * wy
+            ajx = atx - alpha * ry - omega * omega * rx
+            ajy = aty + alpha * rx - omega * omega * ry + G
+            rcx, rcy = dcx * ux + dcy * wx, dcx * uy + dcy * wy
+            tau = alpha * i_sub + m_sub * (rcx * ajy - rcy * ajx)
+            for seg, (dx, dy, lx, ly, _vx, _vy) in zip(self.seg[first:], air[first:]):
+                ox, oy = seg[2] - bjx, seg[3] - bjy
+                rkx, rky = ox * ux + oy * wx, ox * uy + oy * wy
+                tau -= rkx * (dy + ly) - rky * (dx + lx)
+            taus.append(tau)
+        # CCW torque from below on the sub-chain -> extension moment (MODEL.md 2): ankle +M_a on
+        # the leg; knee -M_k on the thigh; hip +M_h on the upper body.
+        ankle_m, knee_m, hip_m = taus[0], -taus[1], taus[2]
+        xc, yc = xf + cx * ux + cy * wx, yf + cx * uy + cy * wy
         vxc, vyc = k["ax"] * v, k["ay"] * v
-        # Inverse dynamics up the chain: upper body -> hip, + thigh -> knee, + leg -> ankle.
-        coms = [world(bx, by) for _, _, bx, by, *_ in self.seg]
-        acc = [accel(bx, by) for _, _, bx, by, *_ in self.seg]
-        fair = [(a[0] + a[2], a[1] + a[3]) for a in k["air"]]
-        ja, jk, jh = (world(*p) for p in self.joints)
-        moments = []
-        fon = (0.0, 0.0)  # force from the segment above on the current one, at its top joint
-        m_above = 0.0  # joint moment at the top joint, acting on the segment above (+ = CCW)
-        tops = (jk, jh, None)
-        for i in (3, 2, 1):
-            mi, ii = self.seg[i][0], self.seg[i][1]
-            fx = mi * acc[i][0] - fair[i][0] + fon[0]
-            fy = mi * acc[i][1] + mi * G - fair[i][1] + fon[1]
-            bot = (ja, jk, jh)[i - 1]
-            top = tops[i - 1]
-            # I alpha = (bot - X) x F_bot + (top - X) x (-F_on_above) + tau_bot + tau_top
-            torque = ii * alpha - _cross(bot[0] - coms[i][0], bot[1] - coms[i][1], fx, fy)
-            if top is not None:
-                torque -= _cross(top[0] - coms[i][0], top[1] - coms[i][1], -fon[0], -fon[1])
-            tau_bot = torque + m_above  # CCW torque on segment i from its lower joint
-            moments.append(tau_bot)
-            m_above = tau_bot
-            fon = (fx, fy)
-        tau_hip, tau_knee, tau_ankle = moments
-        # CCW torque on the distal side's upper segment -> extension moment (see MODEL.md 2):
-        # hip: +M_h on the upper body; knee: -M_k on the thigh; ankle: +M_a on the leg.
-        hip_m, knee_m, ankle_m = tau_hip, -tau_knee, tau_ankle
         rfx, rfy, rbx, rby = k["rfx"], k["rfy"], k["rbx"], k["rby"]
         tbx, tby = k["tbx"], k["tby"]
         m_normal = _cross(rfx, rfy, nfx, nfy) * nf + _cross(rbx, rby, -tby, tbx) * nb
         m_fric = -cf * (_cross(rfx, rfy, tfx, tfy) * nf + _cross(rbx, rby, tbx, tby) * nb)
         n_total = nf + nb
-        air = k["air"]
         drag = (air[0][0] + air[1][0] + air[2][0] + air[3][0], air[0][1] + air[1][1] + air[2][1] + air[3][1])
         lift = (air[0][2] + air[1][2] + air[2][2] + air[3][2], air[0][3] + air[1][3] + air[2][3] + air[3][3])
         m = self.mass
         return {
             "x_toe": xf, "y_toe": yf, "speed": v, "sigma_dd": sdd,
             "x_com": xc, "y_com": yc, "vx_com": vxc, "vy_com": vyc,
-            "foot_angle": xp.arctan2(uy, ux) if xp is np else math.atan2(uy, ux), "omega": omega, "alpha": alpha,
+            "foot_angle": np.arctan2(uy, ux) if xp is np else math.atan2(uy, ux), "omega": omega, "alpha": alpha,
             "normal_force": n_total, "normal_force_front": nf, "normal_force_back": nb,
             "friction_force": cf * n_total,
             "drag_force": xp.hypot(*drag), "lift_force": xp.hypot(*lift),
@@ -272,10 +266,6 @@ class RigidDummy:
             "mechanical_energy": 0.5 * m * (vxc * vxc + vyc * vyc) + 0.5 * self.inertia * omega * omega
             + m * G * yc,
             "dissipated_power": k["pdiss"],
-            # Residual of the foot's Newton equation: the chain's force balance closes on the contacts.
-            "foot_force_residual": xp.hypot(
-                self.seg[0][0] * acc[0][0] - fair[0][0] + fon[0] - (nf * k["ffx"] + nb * k["fbx"]),
-                self.seg[0][0] * (acc[0][1] + G) - fair[0][1] + fon[1] - (nf * k["ffy"] + nb * k["fby"])),
         }
 
 

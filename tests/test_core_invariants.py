@@ -84,15 +84,6 @@ def test_angular_momentum_changes_at_the_rate_of_the_total_moment():
     assert np.max(np.abs(dh - r["moment_total"])[steady]) < 1e-4 * np.max(np.abs(r["moment_total"]))
 
 
-def test_chain_forces_close_on_the_contacts():
-    model = InrunModel()
-    model.initialize()
-    for t in (1.0, 5.62, 6.5, 7.36):
-        model.advance(t)
-        full = model.evaluate_full()
-        assert full["foot_force_residual"] < 1e-9
-
-
 def test_lift_reduces_the_normal_force_and_wind_changes_drag():
     base = simulate({"start_distance": 30.0}, stop_time=2.0, output_interval=0.01)
     no_lift = simulate({"start_distance": 30.0, "lift_ratio": 0.0}, stop_time=2.0, output_interval=0.01)
