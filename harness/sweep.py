@@ -24,6 +24,7 @@ import math
 import os
 import sys
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -255,7 +256,9 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
                     own_cluster = _local_cluster(workers)
                     client = own_client = Client(own_cluster)
             client.register_plugin(_worker_plugin())
-            futures = client.map(run_case, todo, key=[f"skijump-case-{t['case_id']}" for t in todo], pure=False)
+            run_tag = uuid.uuid4().hex[:8]  # fresh keys: a resumed sweep never meets its cancelled predecessors
+            futures = client.map(run_case, todo, key=[f"skijump-case-{t['case_id']}-{run_tag}" for t in todo],
+                                 pure=False)
             by_key = {f.key: t for f, t in zip(futures, todo, strict=True)}
             bar = tqdm(total=len(tasks), initial=len(tasks) - len(todo), desc="sweep", unit="case",
                        disable=not progress)
@@ -274,8 +277,9 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
                         raise KeyboardInterrupt
             finally:
                 bar.close()
-                for f in futures:
-                    f.cancel()
+                pending = [f for f in futures if not f.done()]
+                if pending:
+                    client.cancel(pending)
         finally:
             if own_client is not None:
                 own_client.close()
@@ -302,7 +306,7 @@ def write_table(records: list[dict], swept: list[str], path: Path) -> Path:
         s = rec.get("summary") or {}
         row = [rec["case_id"], str(rec["index"]), rec["status"]]
         row += [repr(float(rec["overrides"].get(n, math.nan))) for n in swept]
-        row += ["" if s.get(k) is None else f"{float(s[k]):.10g}" for k in SUMMARY_KEYS]
+        row += ["" if s.get(k) is None else repr(float(s[k])) for k in SUMMARY_KEYS]
         row += [f"{rec.get('elapsed', math.nan):.4f}", '"' + rec.get("error", "").replace('"', "'") + '"']
         lines.append(",".join(row))
     atomic_write_text(path, "\n".join(lines) + "\n")

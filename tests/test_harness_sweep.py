@@ -1,0 +1,149 @@
+"""Sweeps on a small local Dask cluster (2 workers at most): table, failing case, resume after interruption."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from harness import backend
+from harness.scenario import load
+from harness.sweep import case_id, make_cases, parse_grid, parse_ranges, read_table, run_sweep
+
+ROOT = Path(__file__).resolve().parents[1]
+FAST = {"output_interval": 0.05}  # take-off speed is interpolated to the edge: the interval does not matter
+
+
+def env(fmu):
+    return {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu,
+            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """One small local cluster (2 single-threaded worker processes) shared by the in-process sweeps."""
+    from dask.distributed import Client, LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      memory_limit=0) as lc, Client(lc) as client:
+        yield client
+
+
+@pytest.fixture(scope="module")
+def hrs(fmu):
+    return load("k120-hrs", backend.variables(fmu)).with_overrides(**FAST)
+
+
+def test_grid_and_random_specs():
+    grid = parse_grid(["start_distance=60:80:3", "c_d=0.31,0.93"])
+    assert grid == {"start_distance": [60.0, 70.0, 80.0], "c_d": [0.31, 0.93]}
+    cases = make_cases(grid)
+    assert len(cases) == 6 and cases[0] == {"start_distance": 60.0, "c_d": 0.31}
+    rnd = make_cases(ranges=parse_ranges(["c_f=0.02:0.08"]), samples=5, seed=3)
+    assert len(rnd) == 5 and all(0.02 <= c["c_f"] <= 0.08 for c in rnd)
+    assert rnd == make_cases(ranges={"c_f": (0.02, 0.08)}, samples=5, seed=3)  # reproducible
+    with pytest.raises(ValueError, match="c_d=0.3:0.9"):
+        parse_grid(["c_d=0.3:0.9"])
+
+
+def test_cli_sweep_with_a_failing_case(tmp_path, fmu):
+    """release distance x wind on a local 2-worker cluster; one release lies beyond the straight."""
+    out = tmp_path / "sw"
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness", "sweep", "k120-hrs", "--grid", "start_distance=60,70,120",
+         "--grid", "wind_x=-3,0", "--output-interval", "0.05", "--workers", "2", "--out", str(out),
+         "--no-progress"], cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
+    rows = read_table(out / "table.csv")
+    assert len(rows) == 6
+    by = {(r["start_distance"], r["wind_x"]): r for r in rows}
+    for wind in (-3.0, 0.0):
+        bad = by[(120.0, wind)]
+        assert bad["status"] == "error"
+        assert "start_distance" in bad["error"] and "straight" in bad["error"]
+        assert np.isnan(bad["takeoff_speed"])
+    ok = [r for r in rows if r["status"] == "ok"]
+    assert len(ok) == 4 and all(r["error"] == "" for r in ok)
+    # more release distance -> faster; a 3 m/s headwind -> slower
+    assert by[(70.0, 0.0)]["takeoff_speed"] > by[(60.0, 0.0)]["takeoff_speed"]
+    assert by[(70.0, -3.0)]["takeoff_speed"] < by[(70.0, 0.0)]["takeoff_speed"] - 0.1
+    assert "6 cases: 6 computed, 0 reused, 2 failed" in proc.stdout
+    assert "corrupted" not in proc.stderr
+    # every case has its own result file named by its content hash
+    assert len(list((out / "cases").glob("*.json"))) == 6
+
+
+def test_sweep_matches_a_single_run(tmp_path, fmu, hrs, cluster):
+    rep = run_sweep(hrs, [{"start_distance": 70.0}], tmp_path / "one", client=cluster, progress=False, fmu_path=fmu)
+    single = backend.simulate(hrs.parameters, hrs.stop_time, hrs.output_interval, fmu_path=fmu)
+    row = read_table(rep.table)[0]
+    assert row["takeoff_speed"] == pytest.approx(float(single["takeoff_speed"][-1]), abs=1e-9)
+
+
+def test_interrupted_sweep_resumes_without_recomputing(tmp_path, fmu, hrs, cluster):
+    cases = [{"c_f": v} for v in (0.03, 0.05, 0.08, 0.10, 0.12)]
+    out = tmp_path / "resume"
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu, _stop_after=2)
+    first = {p.name: (p.read_text(), p.stat().st_mtime_ns) for p in (out / "cases").glob("*.json")}
+    assert len(first) == 2
+    assert not (out / "table.csv").exists()
+    (out / "cases" / ".deadbeef.json.x.tmp").write_text("{half a record")  # an interrupted atomic write
+    rep = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu)
+    assert (rep.n_cases, rep.computed, rep.reused, rep.failed) == (5, 3, 2, 0)
+    for name, (text, mtime) in first.items():  # the finished cases were neither recomputed nor rewritten
+        p = out / "cases" / name
+        assert p.read_text() == text and p.stat().st_mtime_ns == mtime
+    assert not list((out / "cases").glob(".*.tmp"))
+    rows = read_table(rep.table)
+    assert [r["c_f"] for r in rows] == [0.03, 0.05, 0.08, 0.10, 0.12]
+    speeds = [r["takeoff_speed"] for r in rows]
+    assert all(a > b for a, b in zip(speeds, speeds[1:], strict=False))  # more friction, less speed
+    again = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu)
+    assert (again.computed, again.reused) == (0, 5)
+
+
+def test_case_id_depends_on_everything_that_sets_the_result(hrs):
+    a = case_id(hrs, {"c_d": 0.5})
+    assert a == case_id(hrs, {"c_d": 0.5})
+    assert a != case_id(hrs, {"c_d": 0.6})
+    assert a != case_id(hrs.with_overrides(stop_time=8.0), {"c_d": 0.5})
+    assert a != case_id(hrs.with_overrides({"c_f": 0.03}), {"c_d": 0.5})
+
+
+def test_unknown_sweep_variable_is_refused_before_any_work(tmp_path, fmu, hrs, cluster):
+    with pytest.raises(ValueError, match="cannot sweep 'cdd'"):
+        run_sweep(hrs, [{"cdd": 1.0}], tmp_path / "x", client=cluster, progress=False, fmu_path=fmu)
+
+
+def test_cli_sweep_killed_then_resumed_on_an_existing_scheduler(tmp_path, fmu, cluster):
+    """A real interruption: SIGINT to the CLI once a result exists, then the same command on --scheduler."""
+    out = tmp_path / "kill"
+    address = cluster.scheduler.address
+    cmd = [sys.executable, "-m", "harness", "sweep", "k120-hrs", "--grid", "start_distance=50:80:6",
+           "--output-interval", "0.05", "--scheduler", address, "--out", str(out), "--no-progress"]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, env=env(fmu), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and proc.poll() is None and not list((out / "cases").glob("*.json")):
+        time.sleep(0.05)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=300)
+    saved = {p.name: p.read_text() for p in (out / "cases").glob("*.json")}
+    assert 1 <= len(saved) <= 6
+    res = subprocess.run(cmd, cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
+    assert f"6 cases: {6 - len(saved)} computed, {len(saved)} reused, 0 failed" in res.stdout
+    for name, text in saved.items():
+        assert (out / "cases" / name).read_text() == text
+    rows = read_table(out / "table.csv")
+    assert [r["start_distance"] for r in rows] == [50.0, 56.0, 62.0, 68.0, 74.0, 80.0]
+    assert all(r["status"] == "ok" for r in rows)
+    doc = json.loads((out / "sweep.json").read_text())
+    assert len(doc["cases"]) == 6
