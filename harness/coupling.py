@@ -10,7 +10,8 @@ Connections are ``("src.output", "dst.input")`` pairs of ``component.variable`` 
 
 Algorithm
 ---------
-Fixed communication step ``h``; communication points ``t_k = t0 + k h`` (computed as ``t0 + k h``, no drift).
+Fixed communication step ``h``; communication points ``t_k = t0 + k h`` (computed as ``t0 + k h``, no drift);
+each FMU is stepped from ``t_k`` by ``t_{k+1} - t_k`` (exactly as ``fmpy.simulate_fmu`` does).
 At each ``t_k``:
 
 * **Jacobi**: every FMU's connected inputs are set from the outputs at ``t_k``, every controller is evaluated
@@ -200,7 +201,6 @@ class FmuComponent:
             self.unzipdir = None
 
 
-@dataclass
 def posture_limit(limit_deg: float, start=(50.0, 77.0, 32.0)):
     """A stop condition: any joint angle more than ``limit_deg`` from its ``start`` value (deg)."""
 
@@ -361,7 +361,7 @@ class CoSimulation:
                         self.fmus[name].set(vals)
                         applied[name].update(vals)
                     try:
-                        self.fmus[name].do_step(t, h)
+                        self.fmus[name].do_step(t, t0 + (k + 1) * h - t)
                     except Exception as err:  # noqa: BLE001 - an FMU rejected the step
                         failed = (name, err)
                         break
@@ -374,12 +374,12 @@ class CoSimulation:
                     break
                 y = {name: comp.get() for name, comp in self.fmus.items()}
                 if self.stop_at_takeoff and bool(y[self.main].get("takeoff", False)):
-                    columns, row = self._row(t + h, y, applied, columns)
+                    columns, row = self._row(t0 + (k + 1) * h, y, applied, columns)
                     rows.append(row)
                     break
-                why = self.stop_condition(t + h, y[self.main]) if self.stop_condition else None
+                why = self.stop_condition(t0 + (k + 1) * h, y[self.main]) if self.stop_condition else None
                 if why:
-                    columns, row = self._row(t + h, y, applied, columns)
+                    columns, row = self._row(t0 + (k + 1) * h, y, applied, columns)
                     rows.append(row)
                     status, message = "condition", str(why)
                     break
