@@ -228,7 +228,7 @@ def fmt(x, unit: str = "") -> str:
     if isinstance(x, bool):
         return str(x)
     ax = abs(x)
-    if ax >= 1000 or unit in ("N", "N.m/s"):
+    if ax >= 1000 or (unit in ("N", "N.m/s") and ax >= 100):
         return f"{x:.0f}"
     if ax >= 100:
         return f"{x:.1f}"

@@ -86,16 +86,18 @@ def draw_stick(ax, row, parameters, color="k", alpha=1.0, forces=True, force_sca
     return p
 
 
-def _event_lines(ax, ev, label=False):
+def _event_lines(ax, ev, label=False, shift=0.0, color="0.4"):
     for name in ("E1", "E2"):
         if math.isfinite(ev[name]):
-            ax.axvline(ev[name], color="0.4", ls=":", lw=1)
+            ax.axvline(ev[name] - shift, color=color, ls=":", lw=1)
             if label:
-                ax.text(ev[name], 1.0, f" {name}", transform=ax.get_xaxis_transform(), va="bottom", fontsize=8)
+                ax.text(ev[name] - shift, 1.0, f" {name}", transform=ax.get_xaxis_transform(), va="bottom",
+                        fontsize=8)
     if math.isfinite(ev["takeoff"]):
-        ax.axvline(ev["takeoff"], color="0.4", ls="--", lw=1)
+        ax.axvline(ev["takeoff"] - shift, color=color, ls="--", lw=1)
         if label:
-            ax.text(ev["takeoff"], 1.0, " take-off", transform=ax.get_xaxis_transform(), va="bottom", fontsize=8)
+            ax.text(ev["takeoff"] - shift, 1.0, " take-off", transform=ax.get_xaxis_transform(), va="bottom",
+                    fontsize=8)
 
 
 def _live(res):
@@ -202,13 +204,19 @@ def figure2(res, parameters, title=""):
     return fig
 
 
-def figure3(runs):
-    """Paper Fig. 3 A-E for one or more runs: ``runs`` is a list of ``(label, result)``."""
+def figure3(runs, align_e1: bool | None = None):
+    """Paper Fig. 3 A-E for one or more runs: ``runs`` is a list of ``(label, result)``.
+
+    With several runs (``align_e1`` default), time is measured from each run's E1 so the curves line up.
+    """
+    align = len(runs) > 1 if align_e1 is None else align_e1
     fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
     for k, (label, res) in enumerate(runs):
         c = COLORS[k % len(COLORS)]
         live = _live(res)
-        t = res["time"][live]
+        ev = event_times(res)
+        shift = ev["E1"] if align and math.isfinite(ev["E1"]) else 0.0
+        t = res["time"][live] - shift
         a = axes[0]
         a.plot(t, res["moment_normal"][live], color=c, ls="-", label=f"{label}: normal force")
         a.plot(t, res["moment_air"][live], color=c, ls="--", label=f"{label}: drag + lift")
@@ -218,7 +226,7 @@ def figure3(runs):
         axes[3].plot(t, res["cop_arm"][live], color=c, label=label)
         axes[4].plot(t, res["normal_force"][live], color=c, label=label)
         for ax in axes:
-            _event_lines(ax, event_times(res), label=(ax is axes[0] and k == 0))
+            _event_lines(ax, ev, label=(ax is axes[0] and k == 0), shift=shift, color=c if len(runs) > 1 else "0.4")
     ylab = ("moment about CoM (N·m)", "total moment (N·m)", "angular momentum (kg·m²/s)",
             "moment arm of F_N (m)", "normal force (N)")
     titles = ("A: moments about the CoM (+ = backward)", "B: total external moment",
@@ -232,7 +240,8 @@ def figure3(runs):
     axes[0].legend(fontsize=7, ncol=max(1, len(runs)), loc="lower left")
     if len(runs) > 1:
         axes[4].legend(fontsize=8)
-    axes[-1].set_xlabel("time from release (s); dotted: E1, E2; dashed: take-off")
+    axes[-1].set_xlabel(("time from the curve entrance E1 (s)" if align else "time from release (s)")
+                        + "; dotted: E1, E2; dashed: take-off")
     fig.tight_layout()
     return fig
 
@@ -357,34 +366,42 @@ def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 
     t = res["time"]
     frames = [int(idx_live[min(np.searchsorted(t[idx_live], tf), len(idx_live) - 1)])
               for tf in np.arange(0, t[idx_live[-1]] + 1e-9, frame_dt)]
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(9, 4.2), gridspec_kw={"width_ratios": [1.3, 1]})
+    fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4.6), gridspec_kw={"width_ratios": [1.5, 1]})
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.12, top=0.88, wspace=0.22)
+    phase_name = {0: "first straight", 1: "transition curve", 2: "take-off table", 3: "taken off"}
+
+    a0.plot(res["x_toe"][live], res["y_toe"][live], "k", lw=1)
+    a0.set_aspect("equal")
+    a0.set_xlabel("x (m)")
+    a0.set_ylabel("y (m)")
+    a0.grid(alpha=0.3)
+    a1.plot(res["x_toe"][live], res["y_toe"][live], "k", lw=1)
+    a1.set_aspect("equal")
+    a1.set_xlabel("x (m)")
+    a1.set_ylabel("y (m)")
+    a1.grid(alpha=0.3)
+    (dot,) = a0.plot([], [], "o", color="tab:red", ms=6)
+    dynamic = []
 
     def draw(i):
-        a0.clear()
-        a1.clear()
         row = res[i]
-        a0.plot(res["x_toe"][live], res["y_toe"][live], "k", lw=1)
-        a0.plot(row["x_toe"], row["y_toe"], "o", color="tab:red", ms=6)
-        a0.set_aspect("equal")
-        a0.set_xlabel("x (m)")
-        a0.set_ylabel("y (m)")
-        a0.set_title(f"t = {row['time']:.1f} s   v = {row['speed']:.1f} m/s ({3.6 * row['speed']:.0f} km/h)",
-                     fontsize=9)
-        a0.grid(alpha=0.3)
-        lo, hi = max(0, i - 3000), min(len(res), i + 3000)
-        a1.plot(res["x_toe"][lo:hi], res["y_toe"][lo:hi], "k", lw=1)
+        for art in dynamic:
+            art.remove()
+        dynamic.clear()
+        dot.set_data([row["x_toe"]], [row["y_toe"]])
+        a0.set_title(f"t = {row['time']:.1f} s   v = {row['speed']:.1f} m/s ({3.6 * row['speed']:.0f} km/h)   "
+                     f"{phase_name.get(int(row['phase']), '')}", fontsize=10)
+        before = set(a1.lines) | set(a1.patches) | set(a1.texts)
         draw_stick(a1, row, parameters, forces=True, force_scale=1e-3)
+        dynamic.extend(a for a in [*a1.lines, *a1.patches, *a1.texts] if a not in before)
         a1.set_xlim(row["x_toe"] - 2.2, row["x_toe"] + 1.0)
         a1.set_ylim(row["y_toe"] - 0.8, row["y_toe"] + 1.8)
-        a1.set_aspect("equal")
-        a1.set_xlabel("x (m)")
-        a1.set_title(f"F_N = {row['normal_force']:.0f} N (red, 1 m per 1000 N)", fontsize=9)
-        a1.grid(alpha=0.3)
+        a1.set_title(f"normal force {row['normal_force']:.0f} N (red, 1 m per 1000 N)", fontsize=10)
 
     anim = FuncAnimation(fig, draw, frames=frames)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=70)
+    anim.save(path, writer=PillowWriter(fps=fps), dpi=80)
     plt.close(fig)
     return path
 
