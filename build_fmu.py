@@ -25,6 +25,7 @@ from __future__ import annotations
 import argparse
 import hashlib
 import importlib
+import os
 import re
 import sys
 import tempfile
@@ -313,5 +314,22 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _fmu_library_mapped() -> bool:
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            return any("/binaries/linux64/" in line for line in maps)
+    except OSError:
+        return False
+
+
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    # The cross-check run loaded the FMU into this process. pythonfmu 0.7.0 keeps its library mapped after
+    # fmi2FreeInstance, and the library's clean-up, run after the interpreter's finalisation, sometimes
+    # aborts the process ("corrupted double-linked list") after all the work is done. Everything is written
+    # and flushed by now, so skip that clean-up and report this build's own status.
+    sys.stdout.flush()
+    sys.stderr.flush()
+    if _fmu_library_mapped():
+        os._exit(status)
+    sys.exit(status)

@@ -23,6 +23,47 @@ K120_HRS = {"c_d": 0.93, "c_f": 0.08, "start_distance": 70.0}
 STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pending"}
 
 
+# --- pythonfmu 0.7.0's exit-time abort ------------------------------------------------------------------
+# A process that loaded a pythonfmu FMU keeps the FMU's shared library mapped after fmi2FreeInstance, and
+# that library's clean-up runs at exit, after the interpreter's finalisation. It sometimes aborts the
+# process there ("corrupted double-linked list", SIGABRT), after every result is delivered (measured here,
+# and seen by the harness's Dask workers). So: child processes are judged by their complete output (see
+# finished()), and this pytest process ends with os._exit once the session is over if such a library is
+# still mapped, so that the session's exit status is pytest's, not the abort's.
+HEAP_ABORT_MESSAGES = ("corrupted double-linked list", "corrupted unsorted chunks", "double free", "free():",
+                       "malloc():")
+_session_status: list[int] = []
+
+
+def fmu_library_mapped() -> bool:
+    """True if a pythonfmu-built FMU library (.../binaries/linux64/*.so) is mapped into this process."""
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            return any("/binaries/linux64/" in line for line in maps)
+    except OSError:
+        return False
+
+
+def pytest_sessionfinish(session, exitstatus):
+    _session_status.append(int(exitstatus))
+
+
+def pytest_unconfigure(config):
+    if _session_status and fmu_library_mapped():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(_session_status[-1])
+
+
+def finished(proc: subprocess.CompletedProcess, last_line_prefix: str = "{") -> bool:
+    """A child ran to completion: exit code 0, or the exit-time abort after its complete output."""
+    if proc.returncode == 0:
+        return True
+    lines = proc.stdout.strip().splitlines()
+    return (proc.returncode == -6 and bool(lines) and lines[-1].startswith(last_line_prefix)
+            and any(m in proc.stderr for m in HEAP_ABORT_MESSAGES))
+
+
 def build_env() -> dict[str, str]:
     """Environment for child processes: no bytecode written into the working tree."""
     env = dict(os.environ)
@@ -279,5 +320,5 @@ def run_importer(tool: str, fmu: str, parameters=None, inputs=None, stop=9.0, st
                           env=env, timeout=300, check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     result = json.loads(lines[-1]) if lines else {}
-    result.update(returncode=proc.returncode, stderr=proc.stderr, stdout=proc.stdout)
+    result.update(returncode=proc.returncode, stderr=proc.stderr, stdout=proc.stdout, finished=finished(proc))
     return result

@@ -7,7 +7,7 @@ import sys
 import zipfile
 
 import pytest
-from conftest import ROOT, build_env
+from conftest import ROOT, build_env, finished
 
 
 def test_validate_fmu_reports_no_problems(fmu):
@@ -83,7 +83,7 @@ def test_fmu_runs_on_its_bundled_core(fmu, tmp_path):
     env.pop("PYTHONPATH", None)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path,
                           check=False)
-    assert proc.returncode == 0, proc.stderr
+    assert finished(proc, last_line_prefix=""), (proc.returncode, proc.stderr)
     module_file, distance = proc.stdout.split()[-2:]
     assert "resources" in module_file and not module_file.startswith(str(ROOT))
     assert float(distance) > 0.0

@@ -115,7 +115,7 @@ def test_adapter_never_raises_and_escapes_percent():
 @pytest.mark.parametrize("tool", ["libcosimpy", "ecospy"])
 def test_invalid_parameter_in_other_importers(fmu, tool):
     result = run_importer(tool, fmu, parameters={"c_d": -1.0}, stop=0.5)
-    assert result["returncode"] == 0, result["stderr"][-2000:]
+    assert result["finished"], (result["returncode"], result["stderr"][-2000:])
     assert result["takeoff_speed"] == 0.0 and result["distance"] == 0.0  # nothing was simulated
     if tool == "libcosimpy":  # libcosim prints FMU log messages and stops the execution
         assert result["ok"] is False and "ERROR" in result["state"]
@@ -126,7 +126,7 @@ def test_invalid_parameter_in_other_importers(fmu, tool):
 @pytest.mark.parametrize("tool", ["libcosimpy", "ecospy"])
 def test_non_finite_input_in_other_importers(fmu, tool):
     result = run_importer(tool, fmu, inputs={"wind_x": math.nan}, stop=0.5)
-    assert result["returncode"] == 0, result["stderr"][-2000:]
+    assert result["finished"], (result["returncode"], result["stderr"][-2000:])
     if tool == "libcosimpy":
         assert result["ok"] is False
         assert "input wind_x = nan is not finite" in result["stdout"] + result["stderr"]

@@ -1,0 +1,136 @@
+"""Benchmark: the K120 HRS scenario through fmpy against the FMI-overhead floor, measured in one run.
+
+Usage::
+
+    python benchmarks/bench_fmu.py [--repeat 3] [--fmu dist/skijump_inrun.fmu]
+
+It builds ``skijump_inrun.fmu`` into a temporary directory (unless ``--fmu`` is given) and a trivial
+pythonfmu FMU with the same number of output variables of each type (and the same number of
+parameters and inputs), whose ``do_step`` does nothing but advance a counter. Both are run by
+``fmpy.simulate_fmu`` over the default experiment, 0..12 s at 1 ms output intervals (12 000 steps,
+every output recorded at every step). The wall time of each (median of ``--repeat``), the ratio,
+and the core alone (``skijump_fmu.simulate``, no FMI) are printed. Target: ratio <= 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).absolute().parents[1]
+sys.path.insert(0, str(ROOT))
+
+K120_HRS = {"c_d": 0.93, "c_f": 0.08, "start_distance": 70.0}
+STOP, INTERVAL = 12.0, 1e-3
+
+
+def trivial_slave_source(variables) -> str:
+    """A pythonfmu slave with the same variable counts, per causality and type, as the table."""
+    lines = []
+    for i, var in enumerate(variables):
+        name = f"v{i}"
+        start = {"Real": "0.0", "Integer": "0", "Boolean": "False"}[var.kind]
+        if var.causality == "parameter":
+            start = repr(var.start)
+        lines.append(f"self.{name} = {start}")
+        lines.append(f"self.register_variable({var.kind}({name!r}, causality=Fmi2Causality.{var.causality}, "
+                     f"variability=Fmi2Variability.{var.variability}))")
+    body = textwrap.indent("\n".join(lines), " " * 8)
+    return (
+        "from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real\n\n\n"
+        "class trivial(Fmi2Slave):\n"
+        "    def __init__(self, **kwargs):\n"
+        "        super().__init__(**kwargs)\n"
+        f"{body}\n\n"
+        "    def do_step(self, current_time, step_size):\n"
+        f"        self.v{next(i for i, v in enumerate(variables) if v.causality == 'output')} += step_size\n"
+        "        return True\n"
+    )
+
+
+def build_trivial(dest: Path, variables) -> Path:
+    from pythonfmu.builder import FmuBuilder
+
+    script = dest / "trivial.py"
+    script.write_text(trivial_slave_source(variables))
+    return Path(FmuBuilder.build_FMU(script, dest=dest))
+
+
+def timed(fn, repeat: int) -> tuple[float, object]:
+    times, result = [], None
+    for _ in range(repeat):
+        start = time.perf_counter()
+        result = fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times), result
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs per case; the median is reported")
+    parser.add_argument("--fmu", type=Path, help="an already built skijump_inrun.fmu (default: build one)")
+    args = parser.parse_args(argv)
+
+    from fmpy import extract, read_model_description, simulate_fmu
+
+    import build_fmu
+    from skijump_fmu import simulate
+    from skijump_fmu.interface import VARIABLES
+
+    with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
+        tmp = Path(tmp)
+        fmu = args.fmu or build_fmu.build(tmp / "dist", reference=False)["fmu"]
+        trivial = build_trivial(tmp, VARIABLES)
+        n_outputs = {str(f): sum(v.causality == "output" for v in read_model_description(str(f)).modelVariables)
+                     for f in (fmu, trivial)}
+        assert len(set(n_outputs.values())) == 1, n_outputs
+        # extract once, so that unzipping is not timed
+        fmu_dir, trivial_dir = extract(str(fmu), str(tmp / "x_fmu")), extract(str(trivial), str(tmp / "x_triv"))
+
+        def run_fmu():
+            return simulate_fmu(str(fmu), unzipdir=fmu_dir, start_time=0.0, stop_time=STOP,
+                                output_interval=INTERVAL, start_values=K120_HRS)
+
+        def run_trivial():
+            return simulate_fmu(str(trivial), unzipdir=trivial_dir, start_time=0.0, stop_time=STOP,
+                                output_interval=INTERVAL)
+
+        def run_core():
+            return simulate(parameters=dict(K120_HRS), stop_time=STOP, output_interval=INTERVAL)
+
+        run_fmu(), run_trivial()  # warm-up: imports, first load of the shared libraries
+        t_fmu, r_fmu = timed(run_fmu, args.repeat)
+        t_trivial, r_trivial = timed(run_trivial, args.repeat)
+        t_core, r_core = timed(run_core, args.repeat)
+
+    steps = len(r_fmu) - 1
+    assert steps == len(r_trivial) - 1 == round(STOP / INTERVAL), (len(r_fmu), len(r_trivial))
+    takeoff = float(r_fmu["takeoff_time"][-1])
+    ratio = t_fmu / t_trivial
+    us = 1e6 / steps
+    print(f"K120 HRS through fmpy.simulate_fmu, 0..{STOP:g} s at {INTERVAL * 1e3:g} ms: {steps} steps, "
+          f"{n_outputs[str(fmu)]} outputs recorded per step, median of {args.repeat}")
+    print(f"  {'case':40s} {'wall s':>8s} {'us/step':>9s}")
+    print(f"  {'skijump_inrun.fmu (fmpy)':40s} {t_fmu:8.3f} {t_fmu * us:9.1f}")
+    print(f"  {'trivial pythonfmu FMU (fmpy), the floor':40s} {t_trivial:8.3f} {t_trivial * us:9.1f}")
+    print(f"  {'core alone, skijump_fmu.simulate':40s} {t_core:8.3f} {t_core * us:9.1f}")
+    print(f"  take-off at {takeoff:.3f} s (outputs frozen afterwards); take-off speed "
+          f"{float(r_fmu['takeoff_speed'][-1]):.4f} m/s; core agrees: "
+          f"{float(r_core['takeoff_speed'][-1]) == float(r_fmu['takeoff_speed'][-1])}")
+    print(f"ratio FMU / floor = {ratio:.2f} (target <= 2: {'met' if ratio <= 2 else 'NOT met'}); "
+          f"FMI + adapter cost above the core: {(t_fmu - t_core) * us:.1f} us/step")
+    return 0
+
+
+if __name__ == "__main__":
+    status = main()
+    # pythonfmu 0.7.0 keeps the FMU libraries mapped; their clean-up after the interpreter's can abort the
+    # process at exit (see build_fmu.py). Everything is printed: skip it.
+    sys.stdout.flush()
+    os._exit(status)
