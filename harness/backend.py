@@ -132,6 +132,15 @@ class FmuRunner:
                 messages.append(text)
 
         outputs = [n for n, v in self.variables.items() if v.causality == "output"]
+        if inputs is not None:  # every FMU input gets a signal (start value 0 for the missing), so fmpy does not warn
+            missing = [n for n, v in self.variables.items() if v.causality == "input" and n not in inputs.dtype.names]
+            if missing:
+                full = np.zeros(len(inputs), dtype=inputs.dtype.descr + [(n, "f8") for n in missing])
+                for n in inputs.dtype.names:
+                    full[n] = inputs[n]
+                for n in missing:
+                    full[n] = float(self.variables[n].start or 0.0)
+                inputs = full
         try:
             result = simulate_fmu(
                 self.unzipdir,

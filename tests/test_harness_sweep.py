@@ -147,3 +147,18 @@ def test_cli_sweep_killed_then_resumed_on_an_existing_scheduler(tmp_path, fmu, c
     assert all(r["status"] == "ok" for r in rows)
     doc = json.loads((out / "sweep.json").read_text())
     assert len(doc["cases"]) == 6
+
+
+def test_wind_example_writes_its_plot_and_a_positive_slope(tmp_path, fmu, cluster):
+    from harness.examples import wind
+
+    out = wind(tmp_path / "wind", scheduler=cluster.scheduler.address, fmu_path=fmu)
+    assert (tmp_path / "wind" / "wind_takeoff_speed.png").is_file()
+    doc = json.loads((tmp_path / "wind" / "wind.json").read_text())
+    for name in ("k120-hrs", "k120-lrs"):
+        speeds = doc[name]["takeoff_speed"]
+        assert len(speeds) == len(doc["wind_x"]) == 9
+        assert all(a < b for a, b in zip(speeds, speeds[1:], strict=False))  # tailwind helps, headwind costs
+        assert out[f"{name}_headwind_3_loss_m_s"] > 0
+    # drag matters more with the HRS drag coefficient
+    assert out["k120-hrs_slope_m_s_per_m_s"] > out["k120-lrs_slope_m_s_per_m_s"] > 0
