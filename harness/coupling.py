@@ -743,16 +743,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     stop = args.stop if args.stop is not None else STOP_TIME
     try:
-        rigid = rigid_run(args.inrun_fmu, step=args.step).result
-        if args.what in ("zero", "pd", "human"):
-            from harness.controllers import ZeroController
-
-            ctrl = {"zero": lambda r: ZeroController(), "pd": _default_pd, "human": _default_human}[args.what](rigid)
-            cr = controller_system(ctrl, args.inrun_fmu, step=args.step).run(stop)
-        elif args.what == "muscle":
-            cr = muscle_system(args.inrun_fmu, args.muscle_fmu, step=args.step, ordering=args.ordering,
-                               rigid=rigid).run(stop)
-        else:
+        if args.what in ("osp", "ssp"):
             from harness import cosim_tools as ct
 
             with tempfile.TemporaryDirectory(prefix="skijump_cosim_") as tmp:
@@ -768,6 +759,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 write_result_csv(res, args.out / "result.csv")
             print(f"{args.what}: {len(res)} rows to t = {res['time'][-1]:.4g} s")
             return 0
+        rigid = rigid_run(args.inrun_fmu, step=args.step).result
+        if args.what in ("zero", "pd", "human"):
+            from harness.controllers import ZeroController
+
+            ctrl = {"zero": lambda r: ZeroController(), "pd": _default_pd, "human": _default_human}[args.what](rigid)
+            cr = controller_system(ctrl, args.inrun_fmu, step=args.step).run(stop)
+        else:
+            cr = muscle_system(args.inrun_fmu, args.muscle_fmu, step=args.step, ordering=args.ordering,
+                               rigid=rigid).run(stop)
     except CouplingError as err:
         print(f"harness.coupling: error: {err}", file=sys.stderr)
         return 2

@@ -4,7 +4,9 @@ It holds a :class:`skijump_muscle.MuscleModel` and maps FMI variables (table:
 :mod:`skijump_muscle.interface`) onto it. No physics lives here.
 
 Errors never escape a callback (an exception would become fmi2Fatal): they are logged and ``do_step``
-returns False (fmi2Discard) with the state unchanged; bad parameters fail at exit-initialisation.
+returns False (fmi2Discard) with the state unchanged. An invalid parameter is logged (fmi2Error, naming it, its
+value and its range) at exit-initialisation, whose return value pythonfmu 0.7.0 ignores; every ``do_step`` is
+then refused with the same message.
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ class muscle_torque(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
         self._values = {v.name: v.start for v in VARIABLES if v.causality != "output"}
         self._model = MuscleModel()
         self._ready = False
+        self._init_error = ""
         self._time = 0.0
         for var in VARIABLES:
             cls = Integer if var.kind == "Integer" else Real
@@ -75,13 +78,14 @@ class muscle_torque(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self._model.initialize(self._joint("angle_start"), self._joint("excitation"), time=self._time)
             self._ready = True
         except Exception as err:  # report, never raise into the C layer
-            self.log(f"muscle_torque: initialisation failed: {err}", Fmi2Status.error, "logStatusError")
+            self._init_error = f"initialisation failed: {err}"
+            self.log(f"muscle_torque: {self._init_error}", Fmi2Status.error, "logStatusError")
             self._ready = False
         return self._ready
 
     def do_step(self, current_time, step_size):
         if not self._ready:
-            self.log("muscle_torque: do_step before a successful initialisation", Fmi2Status.error,
+            self.log(f"muscle_torque: do_step refused: {self._init_error or 'not initialised'}", Fmi2Status.error,
                      "logStatusError")
             return False
         try:
