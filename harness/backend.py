@@ -155,15 +155,24 @@ class FmuRunner:
                 debug_logging=True,
             )
         except Exception as err:  # fmpy raises plain Exception / FMICallException
-            log = "; ".join(dict.fromkeys(messages))
+            log = "; ".join(_distinct(messages))
             raise SimulationError(f"{err}{': ' + log if log else ''}") from err
         # A rejected step (fmi2Discard, e.g. after invalid parameters) ends fmpy's run quietly: the error-status
         # log message and the short result are the only signs, so check both.
         t_end = float(result["time"][-1]) if len(result) else float(start_time)
         if messages or t_end < float(stop_time) - 0.5 * float(output_interval):
-            log = "; ".join(dict.fromkeys(messages)) or "no log message"
+            log = "; ".join(_distinct(messages)) or "no log message"
             raise SimulationError(f"FMU stopped at t = {t_end:g} s of {float(stop_time):g} s: {log}")
         return result
+
+
+def _distinct(messages: list[str]) -> list[str]:
+    """Messages in order, without repeats and without those that only repeat an earlier one with a prefix."""
+    out: list[str] = []
+    for m in messages:
+        if not any(e in m for e in out):
+            out.append(m)
+    return out
 
 
 _RUNNERS: dict[tuple[str, float], FmuRunner] = {}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -229,13 +230,33 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
+def _fmu_library_mapped() -> bool:
+    try:
+        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
+            return any("/binaries/linux64/" in line for line in maps)
+    except OSError:
+        return False
+
+
 def main(argv=None) -> int:
+    """Run the command line; ``argv`` None means "as a program" (``python -m harness``, ``skijump-harness``).
+
+    As a program, once the FMU's library has been loaded into this process, the process ends with
+    ``os._exit(status)`` after flushing: pythonfmu 0.7.0's library clean-up runs after the interpreter's
+    finalisation and sometimes aborts the process after all the work is done (see build_fmu.py).
+    """
+    as_program = argv is None
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        status = args.func(args)
     except (ScenarioError, backend.FmuNotFoundError, backend.SimulationError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
-        return 2
+        status = 2
+    if as_program and _fmu_library_mapped():
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(status)
+    return status
 
 
 if __name__ == "__main__":  # pragma: no cover
