@@ -52,6 +52,9 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
         self._out = {v.name: v.start if v.start is not None else _zero(v.kind) for v in VARIABLES}
         for var in VARIABLES:
             self.register_variable(self._make_variable(var))
+        # value reference -> getter, per type: a shorter path than Fmi2Slave.get_* (called every step)
+        self._getters = {kind: {vr: v.getter for vr, v in self.vars.items() if isinstance(v, cls)}
+                         for kind, cls in _TYPES.items()}
 
     # --- registration -------------------------------------------------------------------------
     def _make_variable(self, var):
@@ -91,6 +94,18 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
         return _TYPES[var.kind](name, getter=getter, setter=setter, **kwargs)
 
     # --- FMI callbacks ------------------------------------------------------------------------
+    def get_real(self, vrs):
+        getters = self._getters["Real"]
+        return [float(getters[vr]()) for vr in vrs]
+
+    def get_integer(self, vrs):
+        getters = self._getters["Integer"]
+        return [int(getters[vr]()) for vr in vrs]
+
+    def get_boolean(self, vrs):
+        getters = self._getters["Boolean"]
+        return [bool(getters[vr]()) for vr in vrs]
+
     def setup_experiment(self, start_time, stop_time, tolerance):
         self.start_time = float(start_time or 0.0)
 
