@@ -146,3 +146,21 @@ def test_invalid_parameter_is_reported_by_the_fmu(tmp_path, fmu):
     assert proc.returncode == 2
     assert "start_distance" in proc.stderr
     assert not (tmp_path / "bad" / "summary.json").exists()
+
+
+def test_the_harness_runs_the_fmus_bundled_model_not_the_source_tree(tmp_path, fmu):
+    """The FMU backend never imports the core itself, so the model that runs is the FMU's own copy."""
+    code = ("import sys\n"
+            "from harness import backend\n"
+            "res = backend.simulate({'start_distance': 10.0}, 0.5, 0.1)\n"
+            "import skijump_fmu\n"
+            "print(skijump_fmu.__file__)\n"
+            "print(res['speed'][-1])\n"
+            "sys.stdout.flush()\n"
+            "import os; os._exit(0)\n")
+    env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
+                          check=True, timeout=300)
+    path, speed = proc.stdout.split()
+    assert "/resources/" in path and not path.startswith(str(ROOT / "skijump_fmu"))
+    assert float(speed) > 1.0
