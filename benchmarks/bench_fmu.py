@@ -8,8 +8,9 @@ It builds ``skijump_inrun.fmu`` into a temporary directory (unless ``--fmu`` is 
 pythonfmu FMU with the same number of output variables of each type (and the same number of
 parameters and inputs), whose ``do_step`` does nothing but advance a counter. Both are run by
 ``fmpy.simulate_fmu`` over the default experiment, 0..12 s at 1 ms output intervals (12 000 steps,
-every output recorded at every step). The wall time of each (median of ``--repeat``), the ratio,
-and the core alone (``skijump_fmu.simulate``, no FMI) are printed. Target: ratio <= 2.
+every output recorded at every step). The wall time of each (median of ``--repeat``, the cases
+interleaved), the ratio, and the core alone (``skijump_fmu.simulate``, and stepped like the FMU,
+no FMI) are printed. Target: ratio <= 2.
 """
 
 from __future__ import annotations
@@ -62,13 +63,16 @@ def build_trivial(dest: Path, variables) -> Path:
     return Path(FmuBuilder.build_FMU(script, dest=dest))
 
 
-def timed(fn, repeat: int) -> tuple[float, object]:
-    times, result = [], None
+def timed(cases: dict, repeat: int) -> dict[str, tuple[float, object]]:
+    """Median wall time and last result of each case; the cases are interleaved, so load drifts hit all."""
+    times: dict[str, list[float]] = {name: [] for name in cases}
+    results = {}
     for _ in range(repeat):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), result
+        for name, fn in cases.items():
+            start = time.perf_counter()
+            results[name] = fn()
+            times[name].append(time.perf_counter() - start)
+    return {name: (statistics.median(times[name]), results[name]) for name in cases}
 
 
 def main(argv=None) -> int:
@@ -80,7 +84,7 @@ def main(argv=None) -> int:
     from fmpy import extract, read_model_description, simulate_fmu
 
     import build_fmu
-    from skijump_fmu import simulate
+    from skijump_fmu import InrunModel, simulate
     from skijump_fmu.interface import VARIABLES
 
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
@@ -94,20 +98,30 @@ def main(argv=None) -> int:
         fmu_dir, trivial_dir = extract(str(fmu), str(tmp / "x_fmu")), extract(str(trivial), str(tmp / "x_triv"))
 
         def run_fmu():
-            return simulate_fmu(str(fmu), unzipdir=fmu_dir, start_time=0.0, stop_time=STOP,
+            return simulate_fmu(fmu_dir, start_time=0.0, stop_time=STOP,
                                 output_interval=INTERVAL, start_values=K120_HRS)
 
         def run_trivial():
-            return simulate_fmu(str(trivial), unzipdir=trivial_dir, start_time=0.0, stop_time=STOP,
+            return simulate_fmu(trivial_dir, start_time=0.0, stop_time=STOP,
                                 output_interval=INTERVAL)
 
         def run_core():
             return simulate(parameters=dict(K120_HRS), stop_time=STOP, output_interval=INTERVAL)
 
+        def run_core_stepped():
+            """The core driven like the FMU: advance and outputs() at every communication point."""
+            model = InrunModel(**K120_HRS)
+            model.initialize()
+            for k in range(1, round(STOP / INTERVAL) + 1):
+                model.advance(k * INTERVAL)
+                model.outputs()
+            return model.outputs()
+
         run_fmu(), run_trivial()  # warm-up: imports, first load of the shared libraries
-        t_fmu, r_fmu = timed(run_fmu, args.repeat)
-        t_trivial, r_trivial = timed(run_trivial, args.repeat)
-        t_core, r_core = timed(run_core, args.repeat)
+        measured = timed({"fmu": run_fmu, "trivial": run_trivial, "core": run_core, "stepped": run_core_stepped},
+                         args.repeat)
+        (t_fmu, r_fmu), (t_trivial, r_trivial) = measured["fmu"], measured["trivial"]
+        (t_core, r_core), (t_stepped, _) = measured["core"], measured["stepped"]
 
     steps = len(r_fmu) - 1
     assert steps == len(r_trivial) - 1 == round(STOP / INTERVAL), (len(r_fmu), len(r_trivial))
@@ -120,11 +134,13 @@ def main(argv=None) -> int:
     print(f"  {'skijump_inrun.fmu (fmpy)':40s} {t_fmu:8.3f} {t_fmu * us:9.1f}")
     print(f"  {'trivial pythonfmu FMU (fmpy), the floor':40s} {t_trivial:8.3f} {t_trivial * us:9.1f}")
     print(f"  {'core alone, skijump_fmu.simulate':40s} {t_core:8.3f} {t_core * us:9.1f}")
+    print(f"  {'core alone, advance + outputs() per step':40s} {t_stepped:8.3f} {t_stepped * us:9.1f}")
     print(f"  take-off at {takeoff:.3f} s (outputs frozen afterwards); take-off speed "
           f"{float(r_fmu['takeoff_speed'][-1]):.4f} m/s; core agrees: "
           f"{float(r_core['takeoff_speed'][-1]) == float(r_fmu['takeoff_speed'][-1])}")
     print(f"ratio FMU / floor = {ratio:.2f} (target <= 2: {'met' if ratio <= 2 else 'NOT met'}); "
-          f"FMI + adapter cost above the core: {(t_fmu - t_core) * us:.1f} us/step")
+          f"FMI + adapter cost above the stepped core: {(t_fmu - t_stepped) * us:.1f} us/step "
+          f"(the floor's: {t_trivial * us:.1f})")
     return 0
 
 
