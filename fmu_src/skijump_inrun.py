@@ -112,7 +112,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
     def exit_initialization_mode(self):
         try:
             self.model.initialize()
-            self._out = self.model.outputs()
+            self._out = self._host_time(self.model.outputs())
         except ParameterError as err:
             self.init_error = f"initialisation failed: invalid parameter: {err}"
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
@@ -129,7 +129,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             return False
         try:
             self.model.advance(current_time + step_size - self.start_time)
-            self._out = self.model.outputs()
+            self._out = self._host_time(self.model.outputs())
         except InputError as err:
             self._error(f"do_step from t = {current_time!r} s: {err}")
             return False
@@ -137,6 +137,12 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self._error(f"step from t = {current_time!r} s failed: {type(err).__name__}: {err}")
             return False
         return True
+
+    def _host_time(self, out):
+        """The core's clock starts at 0 at release; the host's at its start time."""
+        if self.start_time and out["takeoff"]:
+            out["takeoff_time"] += self.start_time
+        return out
 
     # --- FMU state: the whole core state, not just the registered variables ----------------------
     def _get_fmu_state(self):

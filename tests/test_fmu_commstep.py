@@ -52,3 +52,12 @@ def test_variable_schedule_gives_the_same_takeoff(make_slave, reference):
     time, speed = slave.get("takeoff_time"), slave.get("takeoff_speed")
     assert abs(time - reference[0]) <= TOLERANCE * reference[0]
     assert abs(speed - reference[1]) <= TOLERANCE * reference[1]
+
+
+def test_a_nonzero_start_time_shifts_only_the_clock(fmu, reference):
+    from fmpy import simulate_fmu
+
+    r = simulate_fmu(fmu, start_time=2.0, stop_time=2.0 + STOP, output_interval=1e-2, start_values=K120_HRS)
+    assert r["time"][0] == 2.0
+    assert abs(r["takeoff_time"][-1] - (reference[0] + 2.0)) <= TOLERANCE * reference[0]
+    assert abs(r["takeoff_speed"][-1] - reference[1]) <= TOLERANCE * reference[1]
