@@ -67,10 +67,12 @@ def test_run_reproduces_the_papers_hrs_numbers(hrs_run):
     proc, _, doc, _ = hrs_run
     s, paper = doc["summary"], doc["paper"]
     assert paper["takeoff_speed"] == 24.2 and paper["inrun_time"] == 7.64
-    assert s["takeoff_speed"] == pytest.approx(24.2, abs=0.75)
-    assert s["inrun_time"] == pytest.approx(7.64, rel=0.05)
-    assert s["normal_force_straight"] == pytest.approx(515.0, rel=0.03)
-    assert s["normal_force_curve_end"] == pytest.approx(970.0, rel=0.05)
+    # the project's HRS tolerances (README, "What it reproduces"): 4 %
+    assert s["takeoff_speed"] == pytest.approx(24.2, rel=0.04)
+    assert s["inrun_time"] == pytest.approx(7.64, rel=0.04)
+    assert s["normal_force_straight"] == pytest.approx(515.0, rel=0.04)
+    assert s["normal_force_curve_end"] == pytest.approx(970.0, rel=0.04)
+    assert s["knee_moment_ratio"] == pytest.approx(1.96, abs=0.25)
     assert s["cop_arm_straight"] > 0 and s["moment_air_straight"] < 0 and s["moment_friction_straight"] < 0
     assert s["energy_balance_error"] < 1e-3 * abs(s["takeoff_speed"]) ** 2 * 65
     # the printed table puts the harness value beside the paper's

@@ -59,7 +59,8 @@ def test_cli_sweep_with_a_failing_case(tmp_path, fmu):
     proc = subprocess.run(
         [sys.executable, "-m", "harness", "sweep", "k120-hrs", "--grid", "start_distance=60,70,120",
          "--grid", "wind_x=-3,0", "--output-interval", "0.05", "--workers", "2", "--out", str(out),
-         "--no-progress"], cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
+         "--no-progress", "--timeseries"],
+        cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
     rows = read_table(out / "table.csv")
     assert len(rows) == 6
     by = {(r["start_distance"], r["wind_x"]): r for r in rows}
@@ -75,8 +76,12 @@ def test_cli_sweep_with_a_failing_case(tmp_path, fmu):
     assert by[(70.0, -3.0)]["takeoff_speed"] < by[(70.0, 0.0)]["takeoff_speed"] - 0.1
     assert "6 cases: 6 computed, 0 reused, 2 failed" in proc.stdout
     assert "corrupted" not in proc.stderr
-    # every case has its own result file named by its content hash
+    # every case has its own result file named by its content hash; ok cases also their time series
     assert len(list((out / "cases").glob("*.json"))) == 6
+    for r in ok:
+        ts = np.genfromtxt(out / "timeseries" / f"{r['case_id']}.csv", delimiter=",", names=True)
+        assert ts["takeoff_speed"][-1] == pytest.approx(r["takeoff_speed"], abs=1e-9)
+        assert ts["time"][1] - ts["time"][0] == pytest.approx(0.05)
 
 
 def test_sweep_matches_a_single_run(tmp_path, fmu, hrs, cluster):
