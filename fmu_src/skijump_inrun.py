@@ -134,7 +134,7 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self._error(f"do_step from t = {current_time!r} s: {err}")
             return False
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
-            self._error(f"step from t = {current_time!r} s failed: {type(err).__name__}: {err}")
+            self._error(f"do_step from t = {current_time!r} s failed: {type(err).__name__}: {err}")
             return False
         return True
 
@@ -146,9 +146,16 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
 
     # --- FMU state: the whole core state, not just the registered variables ----------------------
     def _get_fmu_state(self):
+        try:  # before initialisation the core's state is only its parameters and inputs
+            model = self.model.get_state() if self.initialized else None
+        except Exception as err:  # noqa: BLE001 - nothing may escape a callback
+            self._error(f"could not save the FMU state: {type(err).__name__}: {err}")
+            return {"format": None}
         return {
             "format": _STATE_FORMAT,
-            "model": self.model.get_state(),
+            "model": model,
+            "parameters": dict(self.model.parameters),
+            "inputs": dict(self.model.inputs),
             "outputs": dict(self._out),
             "initialized": self.initialized,
             "init_error": self.init_error,
@@ -160,7 +167,13 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
             self._error("not a skijump_inrun FMU state; state unchanged")
             return
         try:
-            self.model.set_state(state["model"])  # the core deep-copies what it restores
+            if state["model"] is None:
+                model = InrunModel()
+                model.parameters.update(state["parameters"])
+                model.inputs.update(state["inputs"])
+                self.model = model
+            else:
+                self.model.set_state(state["model"])  # the core deep-copies what it restores
         except Exception as err:  # noqa: BLE001 - nothing may escape a callback
             self._error(f"could not restore the FMU state: {type(err).__name__}: {err}")
             return

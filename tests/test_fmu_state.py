@@ -104,3 +104,21 @@ def test_two_instances_with_different_parameters_do_not_interfere(make_slave, ga
         for j, name in enumerate(OUTPUT_NAMES):
             assert gap(rows[:, j], core[name][1:]) <= 1e-12, name
     assert rows_a[-1] != rows_b[-1]
+
+
+def test_state_saved_before_initialisation(make_slave, gap):
+    """fmi2GetFMUstate is legal right after instantiation: it saves the parameters and inputs set so far."""
+    slave = make_slave()
+    slave.fmu.setupExperiment(startTime=0.0)
+    slave.fmu.enterInitializationMode()
+    slave.set(**LRS)
+    state = slave.fmu.getFMUstate()
+    serialised = slave.fmu.serializeFMUstate(state)
+    slave.set(c_d=0.5)
+    slave.fmu.setFMUstate(slave.fmu.deSerializeFMUstate(serialised))
+    assert slave.get("c_d") == LRS["c_d"] and slave.get("start_distance") == LRS["start_distance"]
+    slave.fmu.exitInitializationMode()
+    assert not slave.errors(), slave.messages
+    slave.run_to(0.5)
+    core = simulate(parameters=LRS, stop_time=0.5, output_interval=0.5)
+    assert gap([slave.get("distance")], [core["distance"][-1]]) <= 1e-12
