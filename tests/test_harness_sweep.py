@@ -167,3 +167,16 @@ def test_wind_example_writes_its_plot_and_a_positive_slope(tmp_path, fmu, cluste
         assert out[f"{name}_headwind_3_loss_m_s"] > 0
     # drag matters more with the HRS drag coefficient
     assert out["k120-hrs_slope_m_s_per_m_s"] > out["k120-lrs_slope_m_s_per_m_s"] > 0
+
+
+def test_failed_cases_are_kept_unless_retried(tmp_path, fmu, hrs, cluster):
+    cases = [{"start_distance": 120.0}, {"start_distance": 60.0}]
+    out = tmp_path / "retry"
+    first = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu)
+    assert (first.computed, first.failed) == (2, 1)
+    bad = next(r for r in first.records if r["status"] == "error")
+    assert "start_distance = 120" in bad["error"] and "(0, straight_length = 95]" in bad["error"]
+    again = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu)
+    assert (again.computed, again.reused, again.failed) == (0, 2, 1)
+    retried = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu, retry_failed=True)
+    assert (retried.computed, retried.reused, retried.failed) == (1, 1, 1)
