@@ -36,10 +36,8 @@ def _parse_set(items):
 
 
 def _load(name, args):
-    try:
-        variables = backend.variables(args.fmu, args.backend)
-    except backend.FmuNotFoundError:
-        raise
+    """Load and validate a scenario against the FMU's variables; apply --set, --stop-time, --output-interval."""
+    variables = backend.variables(args.fmu, args.backend)
     sc = load(name, variables)
     sets = _parse_set(getattr(args, "set", None))
     if sets:
