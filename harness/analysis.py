@@ -103,10 +103,15 @@ def event_jumps(value: np.ndarray, contact_events: np.ndarray) -> np.ndarray:
 
 
 def max_change_within(time: np.ndarray, value: np.ndarray, window: float = 0.01) -> float:
-    """Largest |value(t2) - value(t1)| with 0 < t2 - t1 <= window (spans jumps); NaN if fewer than 2 samples."""
+    """Largest |value(t2) - value(t1)| with 0 < t2 - t1 <= window (spans jumps).
+
+    NaN if there are fewer than 2 samples or the sampling is coarser than ``window`` (it cannot resolve it).
+    """
     if len(time) < 2:
         return math.nan
     dt = float(np.median(np.diff(time)))
+    if dt > window * (1 + 1e-9):
+        return math.nan
     lags = max(1, int(round(window / dt)))
     best = 0.0
     for k in range(1, min(lags, len(value) - 1) + 1):
