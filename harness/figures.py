@@ -275,7 +275,8 @@ def figure4(runs):
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Net joint moments (both legs) around the curve entrance and exit\n"
-                 "dotted: toe passes the event; grey: contact events (a contact passes E1/E2)", fontsize=10)
+                 "dotted: toe passes the event; grey: contact events (a contact passes E1/E2)"
+                 + (f" of {runs[0][0]}" if len(runs) > 1 else ""), fontsize=10)
     fig.tight_layout()
     return fig
 
