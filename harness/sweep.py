@@ -289,8 +289,11 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
     records = []
     for t in tasks:
         rec = _read_record(cases_dir / f"{t['case_id']}.json")
+        if rec is not None:  # this sweep's order, even for a result computed by an earlier, different sweep
+            rec["index"] = t["index"]
         records.append(rec)
-    table = write_table(records, list(cases[0].keys()) if cases else [], outdir / "table.csv")
+    swept = list(dict.fromkeys(k for ov in cases for k in ov))
+    table = write_table(records, swept, outdir / "table.csv")
     failed = sum(1 for r in records if r and r.get("status") != "ok")
     return SweepReport(outdir, len(tasks), computed, len(tasks) - len(todo), failed, table,
                        time.perf_counter() - t_start, records)
