@@ -36,6 +36,8 @@ Command line::
     python -m harness.coupling muscle   --out results/coupling-muscle   # in-run + muscle FMU in our master
     python -m harness.coupling pd|human|zero --out DIR                   # in-run + a Python controller
     python -m harness.coupling osp|ssp  --out DIR                        # the same system in libcosimpy / fmpy.ssp
+    python -m harness.coupling write-structures    # regenerate the shipped OSP/SSP sources (deliberately)
+    python -m harness.coupling docs                # regenerate docs/coupling/ figures and numbers (deliberately)
 """
 
 from __future__ import annotations
@@ -527,7 +529,8 @@ def coupling_metrics(res: np.ndarray, rigid: np.ndarray | None = None, contact_l
     deviates by more than thr deg), ``..._after_E1`` and ``..._joint``; CoP: ``cop_from_toe_min/max`` overall and in
     the E1/E2 windows, ``cop_on_base_E1`` / ``cop_on_base_E2`` (CoP on the base throughout the window),
     ``cop_excursion_vs_rigid_E1`` / ``_E2`` (max |cop - rigid cop| in the window); moments: ``<j>_moment_peak``,
-    ``<j>_moment_rate_max`` (max |dM|/h of the applied moment, N.m/s).
+    ``<j>_moment_rate_max`` (max |dM|/h of the applied moment, N.m/s); ``angular_momentum_mean_E1`` and
+    ``rigid_angular_momentum_mean_E1`` (kg.m2/s, mean over the E1 window, the rigid dummy's by distance).
     """
     from harness.analysis import event_times
 
@@ -581,6 +584,12 @@ def coupling_metrics(res: np.ndarray, rigid: np.ndarray | None = None, contact_l
                 out[f"cop_excursion_vs_rigid_{name}"] = float(np.max(np.abs(cop[m] - rc)))
             else:
                 out[f"cop_excursion_vs_rigid_{name}"] = math.nan
+    if "angular_momentum" in res.dtype.names and win1.any():
+        out["angular_momentum_mean_E1"] = float(np.mean(np.asarray(res["angular_momentum"], float)[win1 & live]))
+        if rigid is not None:
+            rd = RigidDistance(rigid)
+            out["rigid_angular_momentum_mean_E1"] = float(np.mean(np.interp(
+                np.asarray(res["distance"], float)[win1 & live], rd.d, rd.angular_momentum)))
     cols = moment_columns or {j: f"in.inrun.{j}_moment_offset" for j in JOINTS}
     for j in JOINTS:
         c = cols.get(j)
@@ -601,13 +610,14 @@ class RigidDistance:
         keep = np.concatenate([[True], np.diff(d) > 0])
         self.d = d[keep]
         self.cop = np.asarray(rigid["cop_from_toe"], float)[keep]
+        self.angular_momentum = np.asarray(rigid["angular_momentum"], float)[keep]
 
 
 # ====================================================================================================
 # Figures
 # ====================================================================================================
 def coupling_figures(res: np.ndarray, outdir, label: str, rigid: np.ndarray | None = None,
-                     moment_prefix: str = "in.inrun.", formats=("png",)) -> list[Path]:
+                     moment_prefix: str = "in.inrun.", formats=("png",), stem: str = "coupling") -> list[Path]:
     """Joint angles, applied joint moments (with the rigid demand), CoP and normal force; full run and E1 zoom."""
     import matplotlib
 
@@ -654,13 +664,123 @@ def coupling_figures(res: np.ndarray, outdir, label: str, rigid: np.ndarray | No
             axes[3].set_xlim(ev["E1"] - 0.1, min(ev["E1"] + 0.5, float(t[-1])))
         axes[0].set_title(f"{label}{': around E1' if zoom else ''}")
         fig.tight_layout()
-        stem = "coupling_E1" if zoom else "coupling"
+        name = f"{stem}_E1" if zoom else stem
         for fmt in formats:
-            path = outdir / f"{stem}.{fmt}"
+            path = outdir / f"{name}.{fmt}"
             fig.savefig(path, dpi=90)
             paths.append(path)
         plt.close(fig)
     return paths
+
+
+def tool_figure(master: np.ndarray, tool: np.ndarray, label: str, path) -> Path:
+    """Joint angles of another tool's run over our master's, and their difference (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    for j, c in zip(JOINTS, ("C0", "C1", "C2"), strict=True):
+        axes[0].plot(master["time"], master[f"{j}_angle"], c, lw=2.5, alpha=0.5, label=f"{j}: our master")
+        axes[0].plot(tool["time"], tool[f"inrun.{j}_angle"], "k:", lw=1.0)
+        gap = np.abs(tool[f"inrun.{j}_angle"] - np.interp(tool["time"], master["time"], master[f"{j}_angle"]))
+        axes[1].semilogy(tool["time"], np.maximum(gap, 1e-17), c, lw=0.8, label=j)
+    axes[0].plot([], [], "k:", label=label)
+    axes[0].set_ylabel("joint angle (deg)")
+    axes[1].set_ylabel(f"|{label} - master| (deg)")
+    axes[1].set_xlabel("time (s)")
+    for ax in axes:
+        ax.legend(fontsize=7, ncol=2)
+        ax.grid(alpha=0.3)
+    axes[0].set_title(f"in-run + muscle FMU: {label} vs our master")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return path
+
+
+def make_docs(outdir, inrun_fmu=INRUN_FMU, muscle_fmu=MUSCLE_FMU) -> dict:
+    """Regenerate the figures and numbers of docs/coupling.md (a deliberate act; about 2 min of CPU)."""
+    from harness import cosim_tools as ct
+    from harness.controllers import HumanLimitedController, PDController, RigidDemand
+    from harness.run import atomic_write_text, dumps
+
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    rigid = rigid_run(inrun_fmu).result
+    numbers: dict = {"rigid": {"release_moments": release_moments(rigid)}}
+    pd = controller_system(PDController(kp=200.0, kd=4.0, feedforward=release_moments(rigid)), inrun_fmu).run(12.0)
+    numbers["pd"] = {"status": pd.status, **coupling_metrics(pd.result, rigid)}
+    human = controller_system(HumanLimitedController(RigidDemand.from_result(rigid)), inrun_fmu).run(12.0)
+    numbers["human"] = {"status": human.status, **coupling_metrics(human.result, rigid)}
+    coupling_figures(human.result, outdir, "human-limited controller", rigid, stem="human")
+    mus = muscle_system(inrun_fmu, muscle_fmu, rigid=rigid).run(12.0)
+    numbers["muscle"] = {"status": mus.status, "message": mus.message,
+                         "excitations": equilibrium_excitations(rigid), **coupling_metrics(mus.result, rigid)}
+    coupling_figures(mus.result, outdir, "constant-activation muscle FMU", rigid, moment_prefix="in.inrun.",
+                     stem="muscle")
+    _muscle_detail(mus.result, rigid, outdir / "muscle_detail.png")
+    stop = float(mus.result["time"][-1])
+    with tempfile.TemporaryDirectory(prefix="skijump_docs_") as tmp:
+        text = ct.OSP_FILE.read_text(encoding="utf-8")
+        text = text.replace('source="../../dist/skijump_inrun.fmu"', f'source="{Path(inrun_fmu).resolve()}"')
+        text = text.replace('source="../../dist/muscle_torque.fmu"', f'source="{Path(muscle_fmu).resolve()}"')
+        osp_file = Path(tmp) / "OspSystemStructure.xml"
+        osp_file.write_text(text, encoding="utf-8")
+        osp = ct.run_osp(osp_file, stop)
+        ssp = ct.run_ssp(ct.build_ssp(Path(tmp) / "inrun_muscle.ssp", inrun_fmu, muscle_fmu), stop)
+    same = muscle_system(inrun_fmu, muscle_fmu, rigid=rigid, muscle_parameters={"angle_source": 1},
+                         zero_first_inputs=True, collapse_limit=None).run(stop)
+    tool_figure(mus.result, osp, "libcosimpy", outdir / "osp.png")
+    tool_figure(same.result, ssp, "fmpy.ssp", outdir / "ssp.png")
+    numbers["osp_vs_master_max_angle_gap"] = max(float(np.max(np.abs(
+        osp[f"inrun.{j}_angle"] - np.interp(osp["time"], mus.result["time"], mus.result[f"{j}_angle"]))))
+        for j in JOINTS)
+    numbers["ssp_vs_master_max_angle_gap"] = max(float(np.max(np.abs(
+        ssp[f"inrun.{j}_angle"] - np.interp(ssp["time"], same.result["time"], same.result[f"{j}_angle"]))))
+        for j in JOINTS)
+    atomic_write_text(outdir / "numbers.json", dumps(numbers))
+    return numbers
+
+
+def _muscle_detail(res, rigid, path) -> Path:
+    """Muscle moments against the rigid demand and the CE's capacity, relative CE force and CE velocity."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from harness.analysis import event_times
+
+    e1 = event_times(res)["E1"]
+    fig, axes = plt.subplots(3, 1, figsize=(8, 8), sharex=True)
+    t = res["time"]
+    for j, c in zip(JOINTS, ("C0", "C1", "C2"), strict=True):
+        axes[0].plot(t, res[f"muscle.{j}_moment"], c, label=f"{j} muscle")
+        axes[0].plot(rigid["time"], rigid[f"{j}_moment"], c, ls="--", lw=0.8, label=f"{j} rigid demand")
+        axes[0].plot(t, res[f"muscle.{j}_capacity"], c, ls=":", lw=0.8, label=f"{j} capacity")
+        axes[1].plot(t, res[f"muscle.{j}_ce_force"], c, label=j)
+        axes[2].plot(t, res[f"muscle.{j}_ce_velocity"], c, label=j)
+    axes[0].set_ylabel("moment (N.m)")
+    axes[1].set_ylabel("CE force / isometric")
+    axes[2].set_ylabel("CE lengthening (deg/s)")
+    axes[2].set_xlabel("time (s)")
+    axes[0].set_ylim(0, 400)
+    axes[1].set_ylim(0.0, 2.0)  # beyond its force-length range (fl = 0) a CE's relative force is undefined
+    axes[2].set_ylim(-300.0, 300.0)
+    for ax in axes:
+        ax.axvline(e1, color="0.6", lw=0.8)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, ncol=3)
+    axes[2].set_xlim(e1 - 0.2, float(t[-1]))
+    axes[0].set_title("constant-activation muscles around E1: yielding, then collapse")
+    fig.tight_layout()
+    fig.savefig(path, dpi=90)
+    plt.close(fig)
+    return Path(path)
 
 
 # ====================================================================================================
@@ -727,7 +847,7 @@ def _default_pd(rigid):
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m harness.coupling", description=__doc__.splitlines()[0])
-    parser.add_argument("what", choices=["zero", "pd", "human", "muscle", "osp", "ssp", "write-structures"])
+    parser.add_argument("what", choices=["zero", "pd", "human", "muscle", "osp", "ssp", "write-structures", "docs"])
     parser.add_argument("--out", type=Path, help="output directory (result.csv, summary.json, figures)")
     parser.add_argument("--inrun-fmu", type=Path, default=INRUN_FMU)
     parser.add_argument("--muscle-fmu", type=Path, default=MUSCLE_FMU)
@@ -737,6 +857,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--osp", type=Path, default=None, help="OspSystemStructure.xml (default: the shipped one)")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
+    if args.what == "docs":
+        numbers = make_docs(args.out or ROOT / "docs" / "coupling", args.inrun_fmu, args.muscle_fmu)
+        print(f"wrote figures and numbers.json ({len(numbers)} groups) to {args.out or ROOT / 'docs' / 'coupling'}")
+        return 0
     if args.what == "write-structures":
         for path in write_structures(args.inrun_fmu):
             print(f"wrote {path}")
@@ -784,4 +908,11 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # As a program, end with os._exit after flushing: pythonfmu 0.7.0's library clean-up runs after the
+    # interpreter's finalisation and sometimes aborts the process after all the work is done (see build_fmu.py).
+    import os
+
+    _status = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(_status)

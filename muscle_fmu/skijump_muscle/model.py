@@ -52,7 +52,7 @@ JOINT_PARAMETERS: dict[str, tuple[str, str, tuple[float, float, float], float, f
               (35.3, 74.6, 107.0), 1.0, 360.0),
     "see_stretch": ("deg", "SEE stretch at max_moment, in joint angle", (10.8, 9.2, 5.7), 0.1, 90.0),
     "shortening_b": ("deg/s", "Hill constant b of the CE (max shortening velocity = b / a_rel)",
-                     (327.7, 691.7, 993.0), 1.0, 1.0e5),
+                     (327.7, 692.7, 993.1), 1.0, 1.0e5),
 }
 
 #: Shared parameters: name -> (unit, description, default, min, max).
