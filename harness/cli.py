@@ -150,6 +150,15 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_plot_sweep(args) -> int:
+    from harness.sweep import plot_table
+
+    path = plot_table(Path(args.sweep_dir) / "table.csv", args.x, args.y, args.hue,
+                      Path(args.output) if args.output else None)
+    print(f"wrote {path}")
+    return 0
+
+
 def _write_parquet(table: Path) -> None:
     try:
         import pandas as pd
@@ -217,6 +226,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _common(p)
     p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("plot-sweep", help="plot a sweep table: a summary key against a swept variable")
+    p.add_argument("sweep_dir", help="the sweep directory (with table.csv)")
+    p.add_argument("--x", required=True, help="swept variable on the x axis")
+    p.add_argument("--y", default="takeoff_speed", help="summary key on the y axis (default takeoff_speed)")
+    p.add_argument("--hue", help="swept variable that splits the cases into lines")
+    p.add_argument("--output", help="PNG path (default <sweep_dir>/<y>_vs_<x>.png)")
+    p.set_defaults(func=cmd_plot_sweep)
 
     p = sub.add_parser("example", help="worked sweep examples with plots")
     p.add_argument("name", choices=("gate", "wind"))

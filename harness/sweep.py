@@ -233,8 +233,10 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
                       "timeseries_dir": str(outdir / "timeseries") if timeseries else None})
     if len({t["case_id"] for t in tasks}) != len(tasks):
         raise SweepSpecError("the sweep contains duplicate cases")
+    swept_names = list(dict.fromkeys(k for ov in cases for k in ov))
     atomic_write_text(outdir / "sweep.json", dumps({
         "format": SWEEP_FORMAT, "scenario": scenario.to_dict(), "backend": name, "fmu": fmu,
+        "units": {k: variables[k].unit for k in swept_names},
         "cases": [{"case_id": t["case_id"], "index": t["index"], "overrides": t["overrides"]} for t in tasks]}))
 
     todo = []
@@ -331,3 +333,52 @@ def read_table(path: Path) -> list[dict]:
                     out[k] = float(v) if v not in ("", None) else math.nan
             rows.append(out)
     return rows
+
+
+def plot_table(table: Path, x: str, y: str = "takeoff_speed", hue: str | None = None, out: Path | None = None) -> Path:
+    """Plot a sweep table: ``y`` (a summary key) against ``x`` (a swept variable), one line per ``hue`` value.
+
+    Failed cases are left out. Returns the PNG path (default ``<sweep dir>/<y>_vs_<x>.png``).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from harness.analysis import SUMMARY_SPEC
+
+    rows = read_table(Path(table))
+    if not rows:
+        raise SweepSpecError(f"{table}: empty sweep table")
+    for name in (x, y, hue):
+        if name is not None and name not in rows[0]:
+            raise SweepSpecError(f"{table}: no column {name!r}")
+    ok = [r for r in rows if r["status"] == "ok" and math.isfinite(r[y])]
+    groups: dict = {}
+    for r in ok:
+        groups.setdefault(r[hue] if hue else None, []).append((r[x], r[y]))
+    spec = _read_record(Path(table).parent / "sweep.json") or {}
+    units = {**spec.get("units", {}), **{k: v[0] for k, v in SUMMARY_SPEC.items()}}
+
+    def label(name):
+        unit = units.get(name, "")
+        return f"{name} ({unit})" if unit and unit != "1" else name
+
+    fig, ax = plt.subplots(figsize=(7, 4.5))
+    for k, (g, pts) in enumerate(sorted(groups.items(), key=lambda kv: (kv[0] is None, kv[0]))):
+        pts.sort()
+        ax.plot(*zip(*pts, strict=True), "o-", color=f"C{k}", label=f"{label(hue)} = {g:g}" if hue else None)
+    ax.set_xlabel(label(x))
+    ax.set_ylabel(label(y))
+    failed = len(rows) - len(ok)
+    base = spec.get("scenario", {}).get("name", "")
+    ax.set_title(f"{base}: {len(ok)} cases" + (f" ({failed} failed or without a value, not shown)" if failed else ""),
+                 fontsize=10)
+    ax.grid(alpha=0.3)
+    if hue:
+        ax.legend(fontsize=8)
+    fig.tight_layout()
+    out = Path(out) if out else Path(table).parent / f"{y}_vs_{x}.png"
+    fig.savefig(out, dpi=130)
+    plt.close(fig)
+    return out

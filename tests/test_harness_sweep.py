@@ -78,6 +78,11 @@ def test_cli_sweep_with_a_failing_case(tmp_path, fmu):
     assert "corrupted" not in proc.stderr
     # every case has its own result file named by its content hash; ok cases also their time series
     assert len(list((out / "cases").glob("*.json"))) == 6
+    from harness.cli import main
+
+    assert main(["plot-sweep", str(out), "--x", "start_distance", "--hue", "wind_x"]) == 0
+    assert (out / "takeoff_speed_vs_start_distance.png").stat().st_size > 10_000
+    assert json.loads((out / "sweep.json").read_text())["units"] == {"start_distance": "m", "wind_x": "m/s"}
     for r in ok:
         ts = np.genfromtxt(out / "timeseries" / f"{r['case_id']}.csv", delimiter=",", names=True)
         assert ts["takeoff_speed"][-1] == pytest.approx(r["takeoff_speed"], abs=1e-9)
