@@ -81,6 +81,16 @@ def read_result_csv(path: Path) -> np.ndarray:
     return np.genfromtxt(path, delimiter=",", names=True, dtype=float)
 
 
+def deviations(summary: dict, paper: dict) -> dict:
+    """Relative deviation (ours - paper) / |paper| for every key with a paper value (None if undefined)."""
+    out = {}
+    for k, pv in paper.items():
+        v = summary.get(k)
+        ok = isinstance(v, float) and math.isfinite(v) and pv
+        out[k] = (v - pv) / abs(pv) if ok else None
+    return out
+
+
 def write_outputs(rr: RunResult, outdir: Path, extra: dict | None = None) -> dict:
     """Write ``<scenario>.csv`` (every output by name) and ``summary.json`` into ``outdir``; return the summary."""
     outdir = Path(outdir)
@@ -88,6 +98,7 @@ def write_outputs(rr: RunResult, outdir: Path, extra: dict | None = None) -> dic
     csv_name = f"{rr.scenario.name}.csv"
     write_result_csv(rr.result, outdir / csv_name)
     doc = {"scenario": rr.scenario.to_dict(), "result_csv": csv_name, "summary": rr.summary,
-           "paper": rr.scenario.paper, **(extra or {})}
+           "paper": rr.scenario.paper, "deviation_from_paper": deviations(rr.summary, rr.scenario.paper),
+           **(extra or {})}
     atomic_write_text(outdir / "summary.json", dumps(doc))
     return doc

@@ -75,6 +75,9 @@ def test_run_reproduces_the_papers_hrs_numbers(hrs_run):
     assert s["knee_moment_ratio"] == pytest.approx(1.96, abs=0.25)
     assert s["cop_arm_straight"] > 0 and s["moment_air_straight"] < 0 and s["moment_friction_straight"] < 0
     assert s["energy_balance_error"] < 1e-3 * abs(s["takeoff_speed"]) ** 2 * 65
+    dev = doc["deviation_from_paper"]
+    assert set(dev) == set(paper)
+    assert dev["inrun_time"] == pytest.approx((s["inrun_time"] - 7.64) / 7.64)
     # the printed table puts the harness value beside the paper's
     line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("inrun_time "))
     assert f"{s['inrun_time']:.2f}" in line and "7.64" in line
