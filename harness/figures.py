@@ -227,6 +227,22 @@ def figure3(runs, align_e1: bool | None = None):
         axes[4].plot(t, res["normal_force"][live], color=c, label=label)
         for ax in axes:
             _event_lines(ax, ev, label=(ax is axes[0] and k == 0), shift=shift, color=c if len(runs) > 1 else "0.4")
+    # Inset of panel B: the total moment inside the curve, away from the contact transients, on its own
+    # scale (it is I d(v/r)/dt there, small beside the transients, and its sign is one of the paper's facts).
+    ins = axes[1].inset_axes([0.13, 0.2, 0.36, 0.55])
+    for k, (_label, res) in enumerate(runs):
+        ev = event_times(res)
+        if not (math.isfinite(ev["E1"]) and math.isfinite(ev["E2"])):
+            continue
+        shift = ev["E1"] if align else 0.0
+        inner = (res["time"] >= ev["E1"] + 0.06) & (res["time"] <= ev["E2"] - 0.01)
+        ins.plot(res["time"][inner] - shift, res["moment_total"][inner], color=COLORS[k % len(COLORS)], lw=1.2)
+    ins.axhline(0, color="k", lw=0.5)
+    ins.set_title("in the curve, E1 + 60 ms to E2 - 10 ms", fontsize=7)
+    ins.tick_params(labelsize=7)
+    ins.set_ylabel("N·m", fontsize=7)
+    ins.set_xlabel("s from E1" if align else "time from release (s)", fontsize=7, labelpad=1)
+    ins.grid(alpha=0.3)
     ylab = ("moment about CoM (N·m)", "total moment (N·m)", "angular momentum (kg·m²/s)",
             "moment arm of F_N (m)", "normal force (N)")
     titles = ("A: moments about the CoM (+ = backward)", "B: total external moment",
