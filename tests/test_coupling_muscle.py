@@ -250,3 +250,23 @@ def test_ssp_matches_our_master(muscle_run, fmu, muscle_fmu, rigid, e1, tmp_path
                for j in JOINTS)
     print("zero-first-step kick on the straight, max |angle difference| (deg):", kick)
     assert 0.0 < kick < 1.0
+
+
+def test_orderings_and_step_with_two_fmus(fmu, muscle_fmu, rigid):
+    """Jacobi vs Gauss-Seidel (both orders) and 1 ms vs 2 ms on the in-run + muscle system, first 0.5 s."""
+    runs = {}
+    for key, kw in (("jacobi", {}), ("gs_inrun_first", {"ordering": "gauss-seidel", "order": ["inrun", "muscle"]}),
+                    ("gs_muscle_first", {"ordering": "gauss-seidel", "order": ["muscle", "inrun"]}),
+                    ("jacobi_2ms", {"step": 2e-3})):
+        cr = cp.muscle_system(fmu, muscle_fmu, rigid=rigid, **kw).run(0.5)
+        assert cr.status == "ok", cr.message
+        runs[key] = cr.result
+    j, g1, g2, j2 = runs["jacobi"], runs["gs_inrun_first"], runs["gs_muscle_first"], runs["jacobi_2ms"]
+    # the muscle FMU has no direct feedthrough, so both Gauss-Seidel orders compute the same sequence
+    np.testing.assert_allclose(g1["ankle_angle"], g2["ankle_angle"], rtol=0, atol=1e-9)
+    gap = max(float(np.max(np.abs(g1[f"{k}_angle"] - j[f"{k}_angle"]))) for k in JOINTS)
+    assert 0.0 < gap < 0.01  # the orderings differ, by little on the straight
+    assert len(j2) == 251 and np.allclose(np.diff(j2["time"]), 2e-3)
+    gap2 = max(float(np.max(np.abs(j2[f"{k}_angle"] - np.interp(j2["time"], j["time"], j[f"{k}_angle"]))))
+               for k in JOINTS)
+    assert 0.0 < gap2 < 0.01
