@@ -89,6 +89,21 @@ def find_fmu(path: str | os.PathLike | None = None) -> Path:
     )
 
 
+_DIGESTS: dict[tuple[str, float, int], str] = {}
+
+
+def fmu_digest(path: str | os.PathLike) -> str:
+    """``sha256:<hex>`` of the FMU file (cached per path, mtime and size)."""
+    import hashlib
+
+    p = Path(path).resolve()
+    st = p.stat()
+    key = (str(p), st.st_mtime, st.st_size)
+    if key not in _DIGESTS:
+        _DIGESTS[key] = "sha256:" + hashlib.sha256(p.read_bytes()).hexdigest()
+    return _DIGESTS[key]
+
+
 def _convert(kind: str, text):
     if text is None:
         return None

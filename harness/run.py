@@ -23,13 +23,20 @@ class RunResult:
     scenario: Scenario
     result: np.ndarray
     summary: dict
+    model: dict | None = None
 
 
 def run(scenario: Scenario, fmu_path=None, backend_name: str | None = None) -> RunResult:
     """Simulate ``scenario`` through the backend (the FMU by default) and summarise it."""
     res = backend.simulate(scenario.parameters, scenario.stop_time, scenario.output_interval,
                            scenario.input_array(), fmu_path=fmu_path, backend=backend_name)
-    return RunResult(scenario, res, summarize(res, scenario.parameters))
+    if backend.backend_name(backend_name) == "fmu":
+        runner = backend.get_runner(fmu_path)
+        model = {"backend": "fmu", "fmu": str(runner.fmu_path), "guid": runner.model_description.guid,
+                 "digest": backend.fmu_digest(runner.fmu_path)}
+    else:
+        model = {"backend": "core"}
+    return RunResult(scenario, res, summarize(res, scenario.parameters), model)
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -97,7 +104,7 @@ def write_outputs(rr: RunResult, outdir: Path, extra: dict | None = None) -> dic
     outdir.mkdir(parents=True, exist_ok=True)
     csv_name = f"{rr.scenario.name}.csv"
     write_result_csv(rr.result, outdir / csv_name)
-    doc = {"scenario": rr.scenario.to_dict(), "result_csv": csv_name, "summary": rr.summary,
+    doc = {"scenario": rr.scenario.to_dict(), "model": rr.model, "result_csv": csv_name, "summary": rr.summary,
            "paper": rr.scenario.paper, "deviation_from_paper": deviations(rr.summary, rr.scenario.paper),
            **(extra or {})}
     atomic_write_text(outdir / "summary.json", dumps(doc))

@@ -105,10 +105,12 @@ def split_overrides(overrides: dict, variables: dict) -> tuple[dict, dict]:
     return params, inputs
 
 
-def case_id(scenario: Scenario, overrides: dict) -> str:
-    """Content hash of a case (base scenario incl. time series, overrides, stop time, output interval)."""
+def case_id(scenario: Scenario, overrides: dict, model: str = "") -> str:
+    """Content hash of a case: the model (the FMU's sha256), the base scenario with its time series, the
+    overrides, the stop time and the output interval. A rebuilt FMU with a changed model gives new ids,
+    so a resumed sweep never mixes results of two models."""
     h = hashlib.sha1()
-    doc = {"parameters": scenario.parameters, "stop_time": scenario.stop_time,
+    doc = {"model": model, "parameters": scenario.parameters, "stop_time": scenario.stop_time,
            "output_interval": scenario.output_interval, "overrides": overrides,
            "inputs": {k: (v if not isinstance(v, tuple) else [list(map(float, v[0])), list(map(float, v[1]))])
                       for k, v in sorted(scenario.inputs.items())}}
@@ -223,11 +225,12 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
     name = backend.backend_name(backend_name)
     fmu = str(backend.find_fmu(fmu_path)) if name == "fmu" else None
     variables = backend.variables(fmu, name)
+    model = backend.fmu_digest(fmu) if fmu else "core"
     tasks = []
     for i, ov in enumerate(cases):
         params, inputs = split_overrides(ov, variables)
         sc = scenario.with_overrides(params, inputs)
-        cid = case_id(scenario, ov)
+        cid = case_id(scenario, ov, model)
         tasks.append({"case_id": cid, "index": i, "overrides": ov, "scenario": sc, "parameters": sc.parameters,
                       "input_array": sc.input_array(), "fmu_path": fmu, "backend": name,
                       "timeseries_dir": str(outdir / "timeseries") if timeseries else None})
@@ -235,7 +238,7 @@ def run_sweep(scenario: Scenario, cases: list[dict], outdir: Path, workers: int 
         raise SweepSpecError("the sweep contains duplicate cases")
     swept_names = list(dict.fromkeys(k for ov in cases for k in ov))
     atomic_write_text(outdir / "sweep.json", dumps({
-        "format": SWEEP_FORMAT, "scenario": scenario.to_dict(), "backend": name, "fmu": fmu,
+        "format": SWEEP_FORMAT, "scenario": scenario.to_dict(), "backend": name, "fmu": fmu, "model": model,
         "units": {k: variables[k].unit for k in swept_names},
         "cases": [{"case_id": t["case_id"], "index": t["index"], "overrides": t["overrides"]} for t in tasks]}))
 

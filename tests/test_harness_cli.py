@@ -46,6 +46,9 @@ def test_run_writes_every_output_by_name(hrs_run, fmu):
     np.testing.assert_allclose(np.diff(res["time"]), 1e-3, atol=1e-9)
     assert doc["result_csv"] == "k120-hrs.csv"
     assert doc["scenario"]["parameters"]["start_distance"] == 70.0
+    import hashlib
+
+    assert doc["model"]["digest"] == "sha256:" + hashlib.sha256(Path(fmu).read_bytes()).hexdigest()
 
 
 def test_run_summary_agrees_with_its_csv(hrs_run):

@@ -125,6 +125,7 @@ def test_case_id_depends_on_everything_that_sets_the_result(hrs):
     assert a != case_id(hrs, {"c_d": 0.6})
     assert a != case_id(hrs.with_overrides(stop_time=8.0), {"c_d": 0.5})
     assert a != case_id(hrs.with_overrides({"c_f": 0.03}), {"c_d": 0.5})
+    assert case_id(hrs, {"c_d": 0.5}, "sha256:aa") != case_id(hrs, {"c_d": 0.5}, "sha256:bb")
 
 
 def test_unknown_sweep_variable_is_refused_before_any_work(tmp_path, fmu, hrs, cluster):
