@@ -270,3 +270,27 @@ def test_orderings_and_step_with_two_fmus(fmu, muscle_fmu, rigid):
     gap2 = max(float(np.max(np.abs(j2[f"{k}_angle"] - np.interp(j2["time"], j["time"], j[f"{k}_angle"]))))
                for k in JOINTS)
     assert 0.0 < gap2 < 0.01
+
+
+BUNDLE_DRIVER = """
+import json, sys
+from fmpy import simulate_fmu
+res = simulate_fmu(sys.argv[1], stop_time=0.05, output_interval=1e-3, start_values={"knee_excitation": 0.5})
+mod = sys.modules.get("skijump_muscle")
+print(json.dumps({"file": getattr(mod, "__file__", None), "knee": float(res["knee_moment"][-1])}))
+"""
+
+
+def test_muscle_fmu_runs_its_bundled_package(muscle_fmu, tmp_path):
+    """In a fresh process (nothing imported from the source tree) the FMU imports the copy in its resources/:
+    the in-process tests above share sys.modules with the source tree and could not tell."""
+    proc = subprocess.run([sys.executable, "-c", BUNDLE_DRIVER, str(muscle_fmu)], capture_output=True, text=True,
+                          env={k: v for k, v in env().items() if k != "PYTHONPATH"}, cwd=tmp_path, timeout=120,
+                          check=False)
+    lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
+    assert lines, proc.stdout + proc.stderr
+    out = json.loads(lines[-1])
+    assert out["file"] and "resources" in out["file"] and str(ROOT) not in out["file"], out
+    m = MuscleModel()
+    m.initialize((50.0, 77.0, 32.0), (0.0, 0.5, 0.0))
+    assert out["knee"] == pytest.approx(float(m.moments()[1]), abs=1e-9)
