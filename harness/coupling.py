@@ -828,10 +828,10 @@ def write_structures(inrun_fmu=INRUN_FMU) -> list[Path]:
     return [ct.OSP_FILE, ct.SSD_FILE, ct.SSV_FILE]
 
 
-def _default_human(rigid):
+def _default_human(rigid, anticipation: float = 0.0):
     from harness.controllers import HumanLimitedController, RigidDemand
 
-    return HumanLimitedController(RigidDemand.from_result(rigid))
+    return HumanLimitedController(RigidDemand.from_result(rigid), anticipation=anticipation)
 
 
 def release_moments(rigid) -> dict[str, float]:
@@ -855,6 +855,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--stop", type=float, default=None, help="stop time, s (default: take-off / 12 s)")
     parser.add_argument("--ordering", choices=["jacobi", "gauss-seidel"], default="jacobi")
     parser.add_argument("--osp", type=Path, default=None, help="OspSystemStructure.xml (default: the shipped one)")
+    parser.add_argument("--anticipation", type=float, default=0.0,
+                        help="human: read the rigid demand this many seconds ahead (default 0)")
     parser.add_argument("--no-figures", action="store_true")
     args = parser.parse_args(argv)
     if args.what == "docs":
@@ -887,7 +889,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.what in ("zero", "pd", "human"):
             from harness.controllers import ZeroController
 
-            ctrl = {"zero": lambda r: ZeroController(), "pd": _default_pd, "human": _default_human}[args.what](rigid)
+            makers = {"zero": lambda r: ZeroController(), "pd": _default_pd,
+                      "human": lambda r: _default_human(r, args.anticipation)}
+            ctrl = makers[args.what](rigid)
             cr = controller_system(ctrl, args.inrun_fmu, step=args.step).run(stop)
         else:
             cr = muscle_system(args.inrun_fmu, args.muscle_fmu, step=args.step, ordering=args.ordering,
@@ -903,7 +907,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "posture_lost_5deg_joint", *(f"{j}_excursion_straight" for j in JOINTS),
                     *(f"{j}_excursion_E1" for j in JOINTS), "cop_on_base_E1", "cop_on_base_E2"):
             print(f"  {key:32s} {m.get(key)}")
-        print(f"wrote {args.out}/result.csv, summary.json and figures")
+        print(f"wrote {args.out}/result.csv, summary.json{'' if args.no_figures else ' and figures'}")
     return 0
 
 
