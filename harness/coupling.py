@@ -286,6 +286,7 @@ class CoSimulation:
                 raise CouplingError(f"{dst} is driven twice")
             driven.add((dc, dv))
             self.connections.append((sc, sv, dc, dv))
+        self._driven = driven
         self.controllers = []
         for ctrl, plant in controllers:
             if plant not in self.fmus:
@@ -321,6 +322,9 @@ class CoSimulation:
                 for key in u:
                     if key not in self.fmus[plant].inputs:
                         raise CouplingError(f"{type(ctrl).__name__} returned {key!r}, not an input of {plant}")
+                    if (plant, key) in self._driven:
+                        raise CouplingError(f"{type(ctrl).__name__} returned {plant}.{key}, which a connection "
+                                            "already drives")
                 out.setdefault(plant, {}).update({k: float(v) for k, v in u.items()})
         return out
 
