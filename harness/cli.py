@@ -131,6 +131,7 @@ def cmd_sweep(args) -> int:
     cases = make_cases(grid, ranges, args.random, args.seed)
     outdir = Path(args.out or Path("results") / f"sweep-{sc.name}")
     print(f"sweep of {sc.name}: {len(cases)} cases -> {outdir}/", file=sys.stderr)
+    _interruptible()
     try:
         rep = run_sweep(sc, cases, outdir, workers=args.workers, scheduler=args.scheduler, fmu_path=args.fmu,
                         backend_name=args.backend, timeseries=args.timeseries, progress=not args.no_progress,
@@ -157,6 +158,18 @@ def cmd_plot_sweep(args) -> int:
                       Path(args.output) if args.output else None)
     print(f"wrote {path}")
     return 0
+
+
+def _interruptible() -> None:
+    """Ctrl-C (SIGINT) and SIGTERM stop a sweep cleanly (KeyboardInterrupt), even where the process
+    inherited SIGINT as ignored (a background job of a non-interactive shell)."""
+    import signal
+
+    def stop(signum, frame):
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, stop)
 
 
 def _write_parquet(table: Path) -> None:

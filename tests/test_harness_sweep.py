@@ -137,27 +137,31 @@ def test_cli_sweep_killed_then_resumed_on_an_existing_scheduler(tmp_path, fmu, c
     """A real interruption: SIGINT to the CLI once a result exists, then the same command on --scheduler."""
     out = tmp_path / "kill"
     address = cluster.scheduler.address
-    cmd = [sys.executable, "-m", "harness", "sweep", "k120-hrs", "--grid", "start_distance=50:80:6",
-           "--output-interval", "0.05", "--scheduler", address, "--out", str(out), "--no-progress"]
+    # 12 cases at a 1 ms output interval: long enough (several seconds) to be caught running
+    cmd = [sys.executable, "-m", "harness", "sweep", "k120-hrs", "--grid", "start_distance=40:95:12",
+           "--output-interval", "0.001", "--scheduler", address, "--out", str(out), "--no-progress"]
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env(fmu), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     deadline = time.monotonic() + 300
     while time.monotonic() < deadline and proc.poll() is None and not list((out / "cases").glob("*.json")):
-        time.sleep(0.05)
-    if proc.poll() is None:
-        proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=300)
+        time.sleep(0.02)
+    assert proc.poll() is None, "the sweep finished before it could be interrupted"
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 130, err
+    assert "interrupted:" in err and "run the same command to resume" in err
     saved = {p.name: p.read_text() for p in (out / "cases").glob("*.json")}
-    assert 1 <= len(saved) <= 6
+    assert 1 <= len(saved) < 12
+    assert not (out / "table.csv").exists()
     res = subprocess.run(cmd, cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
-    assert f"6 cases: {6 - len(saved)} computed, {len(saved)} reused, 0 failed" in res.stdout
+    assert f"12 cases: {12 - len(saved)} computed, {len(saved)} reused, 0 failed" in res.stdout
     for name, text in saved.items():
         assert (out / "cases" / name).read_text() == text
     rows = read_table(out / "table.csv")
-    assert [r["start_distance"] for r in rows] == [50.0, 56.0, 62.0, 68.0, 74.0, 80.0]
+    assert [r["start_distance"] for r in rows] == pytest.approx(list(np.linspace(40.0, 95.0, 12)))
     assert all(r["status"] == "ok" for r in rows)
     doc = json.loads((out / "sweep.json").read_text())
-    assert len(doc["cases"]) == 6
+    assert len(doc["cases"]) == 12
 
 
 def test_wind_example_writes_its_plot_and_a_positive_slope(tmp_path, fmu, cluster):
