@@ -120,15 +120,25 @@ def cmd_run(args) -> int:
 
 
 def cmd_sweep(args) -> int:
-    from harness.sweep import make_cases, parse_grid, parse_ranges, run_sweep
+    from harness.sweep import SweepSpecError, load_spec, make_cases, parse_grid, parse_ranges, run_sweep
 
-    sc = _load(args.scenario, args)
-    grid, ranges = parse_grid(args.grid), parse_ranges(args.range)
-    if args.random and not ranges:
-        raise SystemExit("sweep: --random N needs at least one --range name=lo:hi")
+    spec = load_spec(args.spec) if args.spec else {"scenario": None, "grid": {}, "ranges": {}, "samples": 0,
+                                                   "seed": 0, "simulation": {}}
+    for k, v in spec["simulation"].items():  # the command line wins over the spec
+        if getattr(args, k) is None:
+            setattr(args, k, v)
+    sc = _load(args.scenario or spec["scenario"] or DEFAULT_SCENARIO, args)
+    grid = {**spec["grid"], **parse_grid(args.grid)}
+    ranges = {**spec["ranges"], **parse_ranges(args.range)}
+    samples = args.random or spec["samples"]
+    seed = args.seed if args.seed is not None else spec["seed"]
+    if ranges and not samples:
+        raise SweepSpecError("sweep: random ranges need --random N (or samples in the spec)")
+    if samples and not ranges:
+        raise SweepSpecError("sweep: --random N needs at least one --range name=lo:hi")
     if not grid and not ranges:
-        raise SystemExit("sweep: give --grid name=a:b:n and/or --random N --range name=lo:hi")
-    cases = make_cases(grid, ranges, args.random, args.seed)
+        raise SweepSpecError("sweep: give --grid name=a:b:n and/or --random N --range name=lo:hi (or --spec)")
+    cases = make_cases(grid, ranges, samples, seed)
     outdir = Path(args.out or Path("results") / f"sweep-{sc.name}")
     print(f"sweep of {sc.name}: {len(cases)} cases -> {outdir}/", file=sys.stderr)
     _interruptible()
@@ -222,11 +232,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_run)
 
     p = sub.add_parser("sweep", help="grid or random sweep over FMU parameters/inputs on Dask")
-    p.add_argument("scenario", nargs="?", default=DEFAULT_SCENARIO, help="base scenario")
+    p.add_argument("scenario", nargs="?", default=None,
+                   help=f"base scenario (default: the spec's, else {DEFAULT_SCENARIO})")
+    p.add_argument("--spec", metavar="FILE.toml", help="sweep spec (grid, random ranges, samples, seed, simulation)")
     p.add_argument("--grid", action="append", metavar="NAME=A:B:N|V1,V2,..", help="grid axis (repeatable)")
     p.add_argument("--random", type=int, default=0, metavar="N", help="N random samples of the --range axes")
     p.add_argument("--range", action="append", metavar="NAME=LO:HI", help="uniform range for --random")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=int, default=None, help="random seed (default: the spec's, else 0)")
     p.add_argument("--out", help="sweep directory (default ./results/sweep-<scenario>); re-run to resume")
     p.add_argument("--workers", type=int, default=2, help="local Dask worker processes (default 2)")
     p.add_argument("--scheduler", metavar="ADDRESS", help="use an existing Dask scheduler instead")

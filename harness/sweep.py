@@ -78,6 +78,73 @@ def parse_ranges(items: list[str]) -> dict[str, tuple[float, float]]:
     return out
 
 
+SPEC_KEYS = ("scenario", "grid", "random", "samples", "seed", "simulation")
+
+
+def load_spec(path: str | Path) -> dict:
+    """A sweep spec from TOML; errors name the key. Returns scenario, grid, ranges, samples, seed, simulation.
+
+    Format::
+
+        scenario = "k120-hrs"                           # base scenario (name or path); optional
+        samples = 50                                    # random draws of the [random] ranges
+        seed = 1
+        [grid]
+        start_distance = [60.0, 70.0, 80.0]             # explicit values ...
+        c_d = {start = 0.31, stop = 0.93, num = 3}      # ... or evenly spaced
+        [random]
+        c_f = [0.02, 0.08]                              # uniform in [lo, hi]
+        [simulation]
+        output_interval = 0.05                          # s
+    """
+    from harness.scenario import tomllib
+
+    path = Path(path)
+    try:
+        raw = tomllib.loads(path.read_text())
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise SweepSpecError(f"{path}: cannot read the sweep spec: {err}") from err
+
+    def fail(key, msg):
+        raise SweepSpecError(f"{path}: {key}: {msg}")
+
+    for k in raw:
+        if k not in SPEC_KEYS:
+            fail(k, f"unknown key; valid keys: {', '.join(SPEC_KEYS)}")
+    grid = {}
+    for name, v in raw.get("grid", {}).items():
+        key = f"grid.{name}"
+        if isinstance(v, list) and v and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v):
+            grid[name] = [float(x) for x in v]
+        elif isinstance(v, dict):
+            if set(v) != {"start", "stop", "num"}:
+                fail(key, "a spaced axis needs exactly start, stop and num")
+            if not isinstance(v["num"], int) or v["num"] < 1:
+                fail(f"{key}.num", "must be an integer >= 1")
+            grid[name] = [float(x) for x in np.linspace(float(v["start"]), float(v["stop"]), v["num"])]
+        else:
+            fail(key, "must be a non-empty list of numbers or {start, stop, num}")
+    ranges = {}
+    for name, v in raw.get("random", {}).items():
+        if not (isinstance(v, list) and len(v) == 2 and all(isinstance(x, (int, float)) for x in v) and v[0] <= v[1]):
+            fail(f"random.{name}", "must be [lo, hi] with lo <= hi")
+        ranges[name] = (float(v[0]), float(v[1]))
+    samples = raw.get("samples", 0)
+    if not isinstance(samples, int) or samples < 0 or (ranges and samples < 1):
+        fail("samples", "must be an integer >= 1 when [random] ranges are given")
+    seed = raw.get("seed", 0)
+    if not isinstance(seed, int):
+        fail("seed", "must be an integer")
+    sim = raw.get("simulation", {})
+    for k, v in sim.items():
+        if k not in ("stop_time", "output_interval"):
+            fail(f"simulation.{k}", "unknown key; valid keys: stop_time, output_interval")
+        if not isinstance(v, (int, float)) or v <= 0:
+            fail(f"simulation.{k}", "must be a number > 0")
+    return {"scenario": raw.get("scenario"), "grid": grid, "ranges": ranges, "samples": samples, "seed": seed,
+            "simulation": {k: float(v) for k, v in sim.items()}}
+
+
 def make_cases(grid: dict | None = None, ranges: dict | None = None, samples: int = 0, seed: int = 0) -> list[dict]:
     """Case overrides (name -> value): the full grid, times ``samples`` random draws from ``ranges``."""
     grid = grid or {}

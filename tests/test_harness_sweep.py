@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -190,3 +191,49 @@ def test_failed_cases_are_kept_unless_retried(tmp_path, fmu, hrs, cluster):
     assert (again.computed, again.reused, again.failed) == (0, 2, 1)
     retried = run_sweep(hrs, cases, out, client=cluster, progress=False, fmu_path=fmu, retry_failed=True)
     assert (retried.computed, retried.reused, retried.failed) == (1, 1, 1)
+
+
+SPEC = """
+scenario = "k120-lrs"
+samples = 2
+seed = 7
+[grid]
+start_distance = [40.0, 50.0]
+[random]
+c_f = [0.02, 0.04]
+[simulation]
+output_interval = 0.05
+"""
+
+
+def test_sweep_spec_file_runs_grid_times_samples(tmp_path, fmu, cluster):
+    spec = tmp_path / "spec.toml"
+    spec.write_text(SPEC)
+    out = tmp_path / "spec-sweep"
+    res = subprocess.run([sys.executable, "-m", "harness", "sweep", "--spec", str(spec), "--scheduler",
+                          cluster.scheduler.address, "--out", str(out), "--no-progress"],
+                         cwd=tmp_path, env=env(fmu), capture_output=True, text=True, check=True, timeout=600)
+    assert "4 cases: 4 computed, 0 reused, 0 failed" in res.stdout
+    doc = json.loads((out / "sweep.json").read_text())
+    assert doc["scenario"]["name"] == "k120-lrs" and doc["scenario"]["output_interval"] == 0.05
+    rows = read_table(out / "table.csv")
+    assert sorted({r["start_distance"] for r in rows}) == [40.0, 50.0]
+    draws = make_cases(ranges={"c_f": (0.02, 0.04)}, samples=2, seed=7)
+    assert sorted({r["c_f"] for r in rows}) == sorted(d["c_f"] for d in draws)
+
+
+@pytest.mark.parametrize(("text", "fragment"), [
+    ("grids = 1\n", "grids: unknown key"),
+    ("[grid]\nc_d = []\n", "grid.c_d: must be a non-empty list"),
+    ("[grid]\nc_d = {start = 0.3, stop = 0.9}\n", "grid.c_d: a spaced axis needs exactly start, stop and num"),
+    ("[random]\nc_f = [0.08, 0.02]\n", "random.c_f: must be [lo, hi] with lo <= hi"),
+    ("[random]\nc_f = [0.02, 0.08]\n", "samples: must be an integer >= 1"),
+    ("[simulation]\nstep = 0.1\n", "simulation.step: unknown key"),
+])
+def test_sweep_spec_errors_name_the_key(tmp_path, text, fragment):
+    from harness.sweep import SweepSpecError, load_spec
+
+    spec = tmp_path / "bad.toml"
+    spec.write_text(text)
+    with pytest.raises(SweepSpecError, match=re.escape(fragment)):
+        load_spec(spec)
