@@ -135,12 +135,33 @@ class InrunModel:
     def _switch_to_driven(self) -> None:
         """From the rigid dummy to the driven body at the current node (exact: same pose and rates)."""
         st = self._state
-        sigma, v, work = st["node"]["y"]
-        a, k, h = self._derived["posture"]
-        st["node"] = dict(st["node"], y=np.array([sigma, a, k, h, v, 0.0, 0.0, 0.0, work]))
+        st["node"] = dict(st["node"], y=self._driven_vector(st["node"]["y"]), f=None)
         st["driven"] = True
         st["lookahead"] = None
         st["cache"] = None
+
+    def _driven_vector(self, y):
+        """Driven-body state for a rigid-dummy state (same pose, zero joint rates)."""
+        sigma, v, work = y
+        a, k, h = self._derived["posture"]
+        return np.array([sigma, a, k, h, v, 0.0, 0.0, 0.0, work])
+
+    def _output_view(self):
+        """Configuration, state, event count, inputs and mode that the outputs use now.
+
+        Outputs are algebraic in the inputs, so inputs set since the last :meth:`advance`
+        (for example during FMI initialisation) are reflected at once; non-finite ones are
+        not (advance rejects them)."""
+        st = self._state
+        config, y, nxt = self._current()
+        inputs = st["inputs"]
+        pending = {name: float(self.inputs[name]) for name in interface.INPUT_NAMES}
+        if pending != inputs and all(math.isfinite(v) for v in pending.values()):
+            inputs = pending
+        driven = st["driven"]
+        if not driven and any(inputs[n] != 0.0 for n in interface.INPUT_NAMES[:3]):
+            y, driven = self._driven_vector(y), True
+        return config, y, nxt, inputs, driven
 
     # -- public state -----------------------------------------------------------------------
     @property
@@ -366,8 +387,8 @@ class InrunModel:
         st = self._require()
         if st["takeoff"] is not None:
             return ("frozen", st["takeoff"])
-        config, y, nxt = self._current()
-        return ((st["driven"], config, nxt, tuple(st["inputs"].values())), y)
+        config, y, nxt, inputs, driven = self._output_view()
+        return ((driven, config, nxt, tuple(inputs.values())), y)
 
     def outputs_of_snapshots(self, snapshots: list) -> dict[str, np.ndarray]:
         """Output columns for a list of :meth:`snapshot` records (interface units).
@@ -407,12 +428,14 @@ class InrunModel:
         st = self._require()
         if st["takeoff"] is not None:
             return dict(st["takeoff"])
-        if st["cache"] is None:
-            out = self._outputs_at(*self._current())
-            if st["driven"]:  # numpy scalars -> plain Python scalars for the FMU adapter
+        config, y, nxt, inputs, driven = self._output_view()
+        cache = st["cache"]
+        if cache is None or cache[0] != inputs:
+            out = self._outputs_at(config, y, nxt, inputs, driven)
+            if driven:  # numpy scalars -> plain Python scalars for the FMU adapter
                 out = {k: v if isinstance(v, (bool, int)) else float(v) for k, v in out.items()}
-            st["cache"] = out
-        return dict(st["cache"])
+            cache = st["cache"] = (inputs, out)
+        return dict(cache[1])
 
     def evaluate_full(self) -> dict:
         """Internal quantities at the current state (SI, rad), for tests and diagnostics."""

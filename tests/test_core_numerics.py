@@ -111,3 +111,25 @@ def test_non_finite_input_is_rejected_and_the_state_kept():
 def test_key_results_of_the_default_run_are_finite():
     res = key_results(simulate({}, stop_time=8.0, output_interval=1e-3))
     assert all(np.all(np.isfinite(v)) for v in res.values() if not isinstance(v, bool))
+
+
+def test_outputs_reflect_inputs_set_before_the_next_step():
+    """Outputs are algebraic in the inputs: inputs set during initialisation show at t = 0."""
+    model = InrunModel()
+    model.initialize()
+    at_rest = model.outputs()
+    assert at_rest["drag_force"] == 0.0
+    model.inputs.update(wind_x=-10.0, knee_moment_offset=5.0)
+    now = model.outputs()
+    assert now["drag_force"] > 10.0
+    assert now["knee_moment"] == pytest.approx(model_hold_knee(now) + 5.0, rel=1e-12)
+    model.inputs["wind_y"] = math.nan  # would be rejected by advance: outputs use the last accepted inputs
+    assert model.outputs() == at_rest
+
+
+def model_hold_knee(outputs_with_offset):
+    """The posture-holding knee moment at rest with a 10 m/s headwind (offset zero)."""
+    model = InrunModel()
+    model.initialize()
+    model.inputs["wind_x"] = -10.0
+    return model.outputs()["knee_moment"]
