@@ -8,14 +8,21 @@ Steps:
 
 1. pythonfmu builds the FMU from ``fmu_src/skijump_inrun.py``, bundling the core package
    ``skijump_fmu`` into ``resources/``.
-2. ``modelDescription.xml`` is post-processed from the variable table
+2. linux64 only: the C status shim ``fmu_src/shim/fmi2_status_shim.c`` is compiled with the system
+   C compiler (``$CC``, else ``cc``/``gcc``) and becomes ``binaries/linux64/skijump_inrun.so``;
+   pythonfmu's library moves next to it as ``skijump_inrun_pythonfmu.so``. The shim forwards every
+   fmi2* function and makes fmi2ExitInitializationMode return fmi2Error for invalid parameters
+   (pythonfmu 0.7.0 returns fmi2OK there). Without a working C compiler the FMU keeps pythonfmu's
+   plain binary, with a warning. win64 always keeps pythonfmu's binary.
+3. ``modelDescription.xml`` is post-processed from the variable table
    (:data:`skijump_fmu.interface.VARIABLES`): ``<UnitDefinitions>``, a unit on every Real, min/max,
    ``<InitialUnknowns>``, model-level metadata, element order per the FMI 2.0 XSD.
-3. The zip is rewritten reproducibly (sorted entries, fixed timestamps, a GUID derived from the
-   content), so building twice from the same sources gives byte-identical FMUs.
-4. ``fmpy.validation.validate_fmu`` must report no problem, otherwise the build fails and nothing
+4. The zip is rewritten reproducibly (sorted entries, fixed timestamps, a GUID derived from the
+   content; the shim is compiled without debug information and stripped), so building twice from
+   the same sources with the same compiler gives byte-identical FMUs.
+5. ``fmpy.validation.validate_fmu`` must report no problem, otherwise the build fails and nothing
    is written to the output directory.
-5. Unless ``--fmu-only``: the default experiment (0..12 s, 1 ms) is simulated with fmpy and written
+6. Unless ``--fmu-only``: the default experiment (0..12 s, 1 ms) is simulated with fmpy and written
    as ``skijump_inrun_ref.csv``, ``skijump_inrun_in.csv`` and ``skijump_inrun_ref.opt`` in the FMI
    cross-check format.
 """
@@ -26,7 +33,11 @@ import argparse
 import hashlib
 import importlib
 import os
+import platform
 import re
+import shlex
+import shutil
+import subprocess
 import sys
 import tempfile
 import uuid
@@ -39,6 +50,11 @@ ROOT = Path(__file__).absolute().parent
 MODEL_IDENTIFIER = "skijump_inrun"
 SLAVE_SCRIPT = ROOT / "fmu_src" / f"{MODEL_IDENTIFIER}.py"
 CORE_PACKAGE = ROOT / "skijump_fmu"
+SHIM_SOURCE = ROOT / "fmu_src" / "shim" / "fmi2_status_shim.c"
+LINUX_LIBRARY = f"binaries/linux64/{MODEL_IDENTIFIER}.so"  # the shim, or pythonfmu's library without it
+PYTHONFMU_LIBRARY_NAME = f"{MODEL_IDENTIFIER}_pythonfmu.so"  # pythonfmu's library, next to the shim
+SHIM_FLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-s", "-Wall")
+FAILED_VARIABLE = "initialization_failed"  # the Boolean the shim reads after fmi2ExitInitializationMode
 
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 12.0, 0.001
 # The _ref.csv keeps every REF_DECIMATION-th row of the 1 ms run, and these outputs, so that it stays
@@ -180,14 +196,18 @@ def xml_text(root: ET.Element) -> bytes:
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
 
 
-def rewrite_zip(built: Path, out: Path, root: ET.Element) -> str:
-    """Write ``out`` from ``built`` with the new model description, reproducibly. Returns the GUID."""
+def rewrite_zip(built: Path, out: Path, root: ET.Element, overrides: dict[str, bytes] | None = None) -> str:
+    """Write ``out`` from ``built`` with the new model description, reproducibly. Returns the GUID.
+
+    ``overrides`` maps zip entry names to contents that replace or add entries.
+    """
     with zipfile.ZipFile(built) as zin:
         entries = {
             name: zin.read(name)
             for name in zin.namelist()
             if name != "modelDescription.xml" and not name.endswith("/") and "__pycache__" not in name
         }
+    entries.update(overrides or {})
     root.set("guid", "{00000000-0000-0000-0000-000000000000}")
     digest = hashlib.sha256(xml_text(root))
     for name in sorted(entries):
@@ -203,6 +223,40 @@ def rewrite_zip(built: Path, out: Path, root: ET.Element) -> str:
             info.external_attr = 0o644 << 16
             zout.writestr(info, entries[name])
     return guid
+
+
+# --- linux64 status shim ---------------------------------------------------------------------------
+def find_c_compiler() -> tuple[list[str] | None, str]:
+    """The C compiler command (``$CC``, else ``cc`` or ``gcc`` on PATH), or None and why not."""
+    if os.environ.get("CC"):
+        command = shlex.split(os.environ["CC"])
+        if command and shutil.which(command[0]):
+            return [shutil.which(command[0]), *command[1:]], ""
+        return None, f"CC={os.environ['CC']!r} is not an executable"
+    for name in ("cc", "gcc"):
+        if shutil.which(name):
+            return [shutil.which(name)], ""
+    return None, "no C compiler (cc or gcc) on PATH and CC not set"
+
+
+def compile_shim(work: Path, failed_vr: int) -> tuple[bytes | None, str]:
+    """Compile the status shim; return its bytes (None if impossible) and a description or the reason."""
+    if not sys.platform.startswith("linux") or platform.machine() not in ("x86_64", "amd64"):
+        return None, f"the build host is {sys.platform}/{platform.machine()}, not linux/x86_64"
+    compiler, why = find_c_compiler()
+    if compiler is None:
+        return None, why
+    out = work / "shim.so"
+    command = [*compiler, *SHIM_FLAGS, f'-DREAL_LIBRARY="{PYTHONFMU_LIBRARY_NAME}"', f"-DFAILED_VR={failed_vr}u",
+               "-o", str(out), SHIM_SOURCE.name, "-ldl"]
+    try:  # run in the source's folder with a relative source name: no build path ends up in the binary
+        proc = subprocess.run(command, cwd=SHIM_SOURCE.parent, capture_output=True, text=True, timeout=120,
+                              check=False)
+    except (OSError, subprocess.SubprocessError) as err:
+        return None, f"{shlex.join(compiler)} failed to run: {err}"
+    if proc.returncode != 0 or not out.is_file():
+        return None, f"{shlex.join(command)} failed ({proc.returncode}):\n{proc.stderr.strip()}"
+    return out.read_bytes(), f"{SHIM_SOURCE.relative_to(ROOT).as_posix()} compiled with {Path(compiler[0]).name}"
 
 
 # --- cross-check artefacts -------------------------------------------------------------------------
@@ -247,8 +301,19 @@ def build(out_dir: Path, reference: bool = True) -> dict:
         )
         with zipfile.ZipFile(built) as zin:
             root = postprocess_model_description(zin.read("modelDescription.xml"), VARIABLES, project_version())
+            pythonfmu_library = zin.read(LINUX_LIBRARY)
+        failed_vr = [v.name for v in VARIABLES].index(FAILED_VARIABLE)
+        shim, shim_note = compile_shim(tmp, failed_vr)
+        if shim is None:
+            print(f"build_fmu.py: warning: the linux64 status shim was not built ({shim_note}). The FMU keeps "
+                  "pythonfmu's plain binary: for invalid parameters fmi2ExitInitializationMode returns fmi2OK "
+                  "(with the error logged) instead of fmi2Error, and every fmi2DoStep is refused.",
+                  file=sys.stderr)
+            overrides = {}
+        else:
+            overrides = {LINUX_LIBRARY: shim, f"binaries/linux64/{PYTHONFMU_LIBRARY_NAME}": pythonfmu_library}
         candidate = tmp / target.name
-        guid = rewrite_zip(Path(built), candidate, root)
+        guid = rewrite_zip(Path(built), candidate, root, overrides)
         problems = validation.validate_fmu(str(candidate))
         if problems:
             raise BuildError("fmpy.validation.validate_fmu reported problems; nothing written:\n  "
@@ -262,6 +327,8 @@ def build(out_dir: Path, reference: bool = True) -> dict:
         "guid": guid,
         "size": target.stat().st_size,
         "platforms": sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2}),
+        "shim": shim is not None,
+        "shim_note": shim_note,
         "variables": VARIABLES,
         "artefacts": write_cross_check(target, out_dir) if reference else {},
     }
@@ -277,9 +344,17 @@ def print_summary(summary: dict) -> None:
     print(f"built      {summary['fmu']}  ({summary['size'] / 1024:.0f} KiB, FMI 2.0 Co-Simulation)")
     print(f"identifier {MODEL_IDENTIFIER}   guid {summary['guid']}")
     print(f"platforms  {', '.join(summary['platforms'])}  (needs a host Python with numpy and scipy)")
+    if summary["shim"]:
+        print(f"linux64    status shim ({summary['shim_note']}) -> pythonfmu's {PYTHONFMU_LIBRARY_NAME}; "
+              "invalid parameters: fmi2ExitInitializationMode = fmi2Error")
+    else:
+        print(f"linux64    WARNING: pythonfmu's plain binary, no status shim ({summary['shim_note'].splitlines()[0]}); "
+              "invalid parameters: fmi2ExitInitializationMode = fmi2OK, steps refused")
+    print("win64      pythonfmu's binary: invalid parameters give fmi2OK from fmi2ExitInitializationMode, "
+          "steps refused")
     print("variables  " + ", ".join(f"{n} {c}" for c, n in counts.items()) + "  ("
           + ", ".join(f"{n} {k}" for k, n in kinds.items()) + ")")
-    for causality in ("parameter", "calculatedParameter", "input", "output"):
+    for causality in ("parameter", "calculatedParameter", "input", "output", "local"):
         names = [v.name for v in summary["variables"] if v.causality == causality]
         print(f"  {causality + ':':21s}" + _wrap(names, 23))
     print(f"units      {' '.join(units)}")

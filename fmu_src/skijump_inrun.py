@@ -8,10 +8,18 @@ the table's row indices.
 Error handling (see ``FMI_NOTES.md``): no exception may leave a callback, because pythonfmu turns
 it into fmi2Fatal. Failures are logged with ``Fmi2Status.error`` (category ``logStatusError``)
 and signalled by returning False from ``do_step``, which pythonfmu maps to fmi2Discard, with the
-state unchanged. pythonfmu 0.7.0 ignores the return value of ``exit_initialization_mode``, so
-invalid parameters are reported there by the error-status log message, and the instance then
-refuses every ``do_step`` (fmi2Discard, same message) instead of simulating. Log messages go
-through a printf-style formatter in pythonfmu's C++ layer, so ``%`` is escaped.
+state unchanged. Log messages go through a printf-style formatter in pythonfmu's C++ layer, so
+``%`` is escaped.
+
+Invalid parameters: ``exit_initialization_mode`` logs the error message (parameter, value, valid
+range) and returns False, but pythonfmu 0.7.0 ignores that return value and answers fmi2OK. So the
+adapter also exposes the failure as the hidden Boolean ``initialization_failed`` (causality local,
+last in the variable table), and on linux64 the FMU's binary is a small C shim
+(``fmu_src/shim/fmi2_status_shim.c``, compiled by ``build_fmu.py``) that forwards every fmi2*
+call to pythonfmu's library and turns fmi2ExitInitializationMode into fmi2Error when that variable
+is true. On win64, or a linux64 FMU built without a C compiler, the call still returns fmi2OK. In
+every case the instance then refuses every ``do_step`` (fmi2Discard, same message) instead of
+simulating.
 
 FMU state: ``_get_fmu_state``/``_set_fmu_state`` save and restore the *whole* core state
 (:meth:`InrunModel.get_state`), and the serialised form is a pickle of it.
@@ -84,6 +92,13 @@ class skijump_inrun(Fmi2Slave):  # noqa: N801 - the class name is the FMI model 
 
             def setter(value, name=name):
                 self.model.inputs[name] = value
+
+        elif var.name == "initialization_failed":  # read by the linux64 status shim after initialisation
+
+            def getter():
+                return self.init_error is not None
+
+            setter = None
 
         else:  # output or calculatedParameter: the outputs cached after the last step
 

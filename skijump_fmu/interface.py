@@ -19,7 +19,7 @@ import math
 from dataclasses import dataclass
 from typing import Literal
 
-Causality = Literal["parameter", "calculatedParameter", "input", "output"]
+Causality = Literal["parameter", "calculatedParameter", "input", "output", "local"]
 Kind = Literal["Real", "Integer", "Boolean"]
 
 
@@ -179,7 +179,16 @@ OUTPUTS: tuple[Variable, ...] = (
     _o("takeoff_speed", "m/s", "Take-off speed interpolated to the edge; 0 until take-off."),
 )
 
-VARIABLES: tuple[Variable, ...] = PARAMETERS + CALCULATED + INPUTS + OUTPUTS
+# Not part of the contract (INTERFACE.md): read by the FMU's linux64 status shim
+# (fmu_src/shim/fmi2_status_shim.c) after fmi2ExitInitializationMode. Last in the table, so that it
+# shifts no other value reference.
+LOCALS: tuple[Variable, ...] = (
+    Variable("initialization_failed", "Boolean", "local", "discrete", None, "1",
+             "True once initialisation has rejected the parameters (the linux64 status shim then returns "
+             "fmi2Error from fmi2ExitInitializationMode); internal, not part of the interface contract."),
+)
+
+VARIABLES: tuple[Variable, ...] = PARAMETERS + CALCULATED + INPUTS + OUTPUTS + LOCALS
 BY_NAME: dict[str, Variable] = {v.name: v for v in VARIABLES}
 PARAMETER_DEFAULTS: dict[str, float | int] = {v.name: v.start for v in PARAMETERS}
 INPUT_NAMES: tuple[str, ...] = tuple(v.name for v in INPUTS)

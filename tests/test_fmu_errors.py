@@ -1,15 +1,18 @@
 """Invalid parameters and non-finite inputs: an error status and a message, never a crash.
 
-pythonfmu 0.7.0 ignores the return value of ``exit_initialization_mode`` (only an exception changes
-the status, and that becomes fmi2Fatal), so an invalid parameter is reported there by a log message
-with status fmi2Error, and the instance then refuses every ``fmi2DoStep`` with fmi2Discard and the same
-message. Importers that stop on a refused step (fmpy, libcosimpy) therefore stop before t = 0 + dt.
+An invalid parameter is reported at ``fmi2ExitInitializationMode`` by a log message with status
+fmi2Error (parameter, value, valid range), and that call returns fmi2Error: pythonfmu 0.7.0 itself would
+answer fmi2OK (it ignores the return value of ``exit_initialization_mode``), so the linux64 binary is the
+status shim of ``fmu_src/shim/`` (see ``tests/test_fmu_shim.py``). The instance then also refuses every
+``fmi2DoStep`` with fmi2Discard and the same message (the only signal left on win64 or in an FMU built
+without a C compiler, where the call returns fmi2OK).
 """
 
 from __future__ import annotations
 
 import importlib.util
 import math
+import zipfile
 
 import numpy as np
 import pytest
@@ -31,12 +34,20 @@ BAD_PARAMETERS = {
 }
 
 
+@pytest.fixture(scope="module")
+def init_error_status(fmu):
+    """fmi2ExitInitializationMode's status for invalid parameters: fmi2Error with the linux64 shim."""
+    with zipfile.ZipFile(fmu) as z:
+        shim = "binaries/linux64/skijump_inrun_pythonfmu.so" in z.namelist()
+    return ERROR if shim else OK
+
+
 @pytest.mark.parametrize("case", sorted(BAD_PARAMETERS))
-def test_invalid_parameter_is_an_error_with_a_message(make_slave, case):
+def test_invalid_parameter_is_an_error_with_a_message(make_slave, init_error_status, case):
     parameters, name, texts = BAD_PARAMETERS[case]
     slave = make_slave()
     status = slave.initialize(parameters)
-    assert status in (OK, ERROR), f"exitInitializationMode returned status {status}"
+    assert status == init_error_status, f"exitInitializationMode returned status {status}: {slave.messages}"
     errors = slave.errors()
     assert errors, slave.messages
     assert f"parameter {name}" in errors[0]
@@ -48,27 +59,32 @@ def test_invalid_parameter_is_an_error_with_a_message(make_slave, case):
     assert not [m for s, _, m in slave.messages if s == FATAL]
 
 
-def test_valid_instance_after_invalid_ones(make_slave, fmpy_k120_1ms):
+def test_valid_instance_after_invalid_ones(make_slave, fmpy_k120_1ms, init_error_status):
     """The process survived the invalid cases above and still simulates correctly."""
     bad = make_slave("bad")
-    bad.initialize({"c_d": -1.0})
+    assert bad.initialize({"c_d": -1.0}) == init_error_status
     good = make_slave("good")
     assert good.initialize(K120_HRS) == OK
     good.run_to(0.5)
     assert good.get("distance") == fmpy_k120_1ms["distance"][500]
 
 
-def test_fmpy_simulate_fmu_stops_at_t0_with_the_message(fmu):
+def test_fmpy_simulate_fmu_stops_at_t0_with_the_message(fmu, init_error_status):
     from fmpy import simulate_fmu
+    from fmpy.fmi1 import FMICallException
 
     messages = []
 
     def logger(env, instance, status, category, message):
         messages.append((status, message.decode()))
 
-    result = simulate_fmu(fmu, stop_time=1.0, output_interval=1e-3, start_values={"c_d": -1.0}, logger=logger,
-                          debug_logging=True)
-    assert result["time"][-1] == 0.0 and np.all(result["distance"] == 0.0)  # fmpy stopped at the refused step
+    kwargs = dict(stop_time=1.0, output_interval=1e-3, start_values={"c_d": -1.0}, logger=logger, debug_logging=True)
+    if init_error_status == ERROR:  # fmpy raises on the failed fmi2ExitInitializationMode
+        with pytest.raises(FMICallException, match="fmi2ExitInitializationMode failed with status 3"):
+            simulate_fmu(fmu, **kwargs)
+    else:  # without the shim: fmpy stops at the refused first step
+        result = simulate_fmu(fmu, **kwargs)
+        assert result["time"][-1] == 0.0 and np.all(result["distance"] == 0.0)
     assert any(status == ERROR and "parameter c_d = -1" in m for status, m in messages), messages
 
 
@@ -100,8 +116,11 @@ def test_adapter_never_raises_and_escapes_percent():
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     slave = module.skijump_inrun(instance_name="direct")
+    failed = next(v for v in slave.vars.values() if v.name == "initialization_failed")
+    assert failed.getter() is False
     slave.model.parameters["c_d"] = -1.0
     assert slave.exit_initialization_mode() is False
+    assert failed.getter() is True  # what the linux64 status shim reads
     assert slave.do_step(0.0, 1e-3) is False
     slave._set_fmu_state(slave._fmu_state_from_bytes(b"not a pickle"))
     slave._error("100% sure")
@@ -113,13 +132,21 @@ def test_adapter_never_raises_and_escapes_percent():
 
 
 @pytest.mark.parametrize("tool", ["libcosimpy", "ecospy"])
-def test_invalid_parameter_in_other_importers(fmu, tool):
+def test_invalid_parameter_in_other_importers(fmu, tool, init_error_status):
     result = run_importer(tool, fmu, parameters={"c_d": -1.0}, stop=0.5)
+    log = result["stdout"] + result["stderr"]
+    if tool == "libcosimpy" and init_error_status == ERROR:
+        # A known libcosim 0.0.6 defect, measured: its fixed-step algorithm calls fmi2ExitInitializationMode in a
+        # worker-thread task without a try block, so the cosim::error it throws for fmi2Error ends the process
+        # (std::terminate, SIGABRT) before simulate_until returns. The message still names the parameter.
+        assert result["returncode"] == -6 and "terminate called" in result["stderr"], (result["returncode"], log)
+        assert "Model error: initialisation failed: invalid parameter: parameter c_d = -1" in result["stderr"], log
+        assert "valid range" in log
+        return
     assert result["finished"], (result["returncode"], result["stderr"][-2000:])
     assert result["takeoff_speed"] == 0.0 and result["distance"] == 0.0  # nothing was simulated
-    if tool == "libcosimpy":  # libcosim prints FMU log messages and stops the execution
+    if tool == "libcosimpy":  # without the shim: libcosim prints the FMU's messages and stops at the first step
         assert result["ok"] is False and "ERROR" in result["state"]
-        log = result["stdout"] + result["stderr"]
         assert "parameter c_d = -1" in log and "valid range" in log
 
 

@@ -113,4 +113,10 @@ def test_c_host_runs_the_fmu_with_ld_preload_and_path(host, unpacked, model_desc
 
 def test_c_host_without_ld_preload_cannot_load_the_binary(host, unpacked, model_description):
     proc = _run(host, unpacked, model_description, {"PATH": "/usr/bin:/bin"}, stop="0.01")
-    assert proc.returncode == 2 and "undefined symbol" in proc.stderr, (proc.returncode, proc.stderr)
+    if (unpacked / "binaries" / "linux64" / "skijump_inrun_pythonfmu.so").is_file():
+        # the status shim loads, but cannot load pythonfmu's library: fmi2Instantiate logs why and returns NULL
+        assert proc.returncode == 3, (proc.returncode, proc.stderr)
+        assert "[3 logStatusError] cannot load pythonfmu's library" in proc.stderr, proc.stderr
+        assert "undefined symbol: _Py_NoneStruct" in proc.stderr, proc.stderr
+    else:
+        assert proc.returncode == 2 and "undefined symbol" in proc.stderr, (proc.returncode, proc.stderr)
