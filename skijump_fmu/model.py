@@ -488,13 +488,14 @@ def simulate(parameters: dict | None = None, stop_time: float = 12.0, output_int
         for c in columns:
             model.inputs[c] = float(np.interp(t, inputs["time"], inputs[c]))
 
+    # As fmpy does: inputs at t_k are set before the step from t_k; the row at t_k+1 is
+    # recorded after that step, before the inputs of t_k+1 are set.
     apply_inputs(times[0])
-    snapshots = []
-    for i, t in enumerate(times):
-        if i > 0:
-            model.advance(t)
-            apply_inputs(t)
+    snapshots = [model.snapshot()]
+    for t in times[1:]:
+        model.advance(t)
         snapshots.append(model.snapshot())
+        apply_inputs(t)
     result = np.zeros(len(times), dtype=[("time", float)] + [(k, float) for k in names])
     result["time"] = times
     for name, column in model.outputs_of_snapshots(snapshots).items():
