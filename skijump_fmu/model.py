@@ -155,9 +155,10 @@ class InrunModel:
         st = self._state
         config, y, nxt = self._current()
         inputs = st["inputs"]
-        pending = {name: float(self.inputs[name]) for name in interface.INPUT_NAMES}
-        if pending != inputs and all(math.isfinite(v) for v in pending.values()):
-            inputs = pending
+        if self.inputs != inputs:  # a C-level dict comparison: cheap when nothing changed
+            pending = {name: float(self.inputs[name]) for name in interface.INPUT_NAMES}
+            if all(math.isfinite(v) for v in pending.values()):
+                inputs = pending
         driven = st["driven"]
         if not driven and any(inputs[n] != 0.0 for n in interface.INPUT_NAMES[:3]):
             y, driven = self._driven_vector(y), True
@@ -303,7 +304,9 @@ class InrunModel:
                 raise InputError(name, value)
         if t_end < st["t"] - _EPS_T:
             raise ValueError(f"t_end = {t_end!r} s is before the current time {st['t']!r} s")
-        inputs = {name: float(self.inputs[name]) for name in interface.INPUT_NAMES}
+        inputs = st["inputs"]
+        if self.inputs != inputs:
+            inputs = {name: float(self.inputs[name]) for name in interface.INPUT_NAMES}
         if st["takeoff"] is not None:
             st["t"] = max(st["t"], t_end)
             st["inputs"] = inputs
