@@ -2,8 +2,9 @@
 
     python benchmarks/bench_sweep.py [--cases 100] [--fmu dist/skijump_inrun.fmu]
 
-The cases are a random sample (seed 0) of release distance x c_d x c_f on the K120 (take-off speed is
-interpolated to the edge, so the output interval is 0.05 s). Without an FMU (``--fmu``, ``$SKIJUMP_FMU`` or
+The cases are a random sample (seed 0) of release distance x c_d x c_f on the K120, at a 10 ms output
+interval (the finest at which every summary key, the 10-ms joint-moment metric included, is defined;
+``--output-interval`` changes it). Without an FMU (``--fmu``, ``$SKIJUMP_FMU`` or
 ``./dist/skijump_inrun.fmu``) it builds one into a temporary directory with ``build_fmu.py``. Every sweep
 writes into a fresh temporary directory, so nothing is reused between the two measurements. Cluster
 start-up is timed separately from the sweep itself.
@@ -41,13 +42,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--cases", type=int, default=100)
     ap.add_argument("--fmu")
+    ap.add_argument("--output-interval", type=float, default=0.01, help="s (default 0.01)")
     args = ap.parse_args()
     from dask.distributed import Client
 
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmpdir:
         tmp = Path(tmpdir)
         fmu = fmu_path(args.fmu, tmp)
-        sc = load("k120-hrs", backend.variables(fmu)).with_overrides(output_interval=0.05)
+        sc = load("k120-hrs", backend.variables(fmu)).with_overrides(output_interval=args.output_interval)
         cases = make_cases(ranges={"start_distance": (50.0, 90.0), "c_d": (0.31, 0.93), "c_f": (0.03, 0.08)},
                            samples=args.cases, seed=0)
         print(f"{len(cases)} cases of {sc.name} (stop_time {sc.stop_time:g} s, output every "
