@@ -171,7 +171,7 @@ class FmuRunner:
             )
         except Exception as err:  # fmpy raises plain Exception / FMICallException
             log = "; ".join(_distinct(messages))
-            raise SimulationError(f"{err}{': ' + log if log else ''}") from err
+            raise SimulationError(f"{str(err).rstrip('.')}{': ' + log if log else ''}") from err
         # A rejected step (fmi2Discard, e.g. after invalid parameters) ends fmpy's run quietly: the error-status
         # log message and the short result are the only signs, so check both.
         t_end = float(result["time"][-1]) if len(result) else float(start_time)
