@@ -198,7 +198,8 @@ def figure2(res, parameters, title=""):
         axi.set_xlabel("x (m)")
         axi.set_ylabel("y (m)")
         axi.grid(alpha=0.3)
-    fig.text(0.01, 0.005, "Stick figures are schematic (MODEL.md segment lengths); the dot is the FMU's CoM.",
+    fig.text(0.01, 0.005, "Stick figures drawn from the FMU outputs with the geometry of skijump_fmu/body.py; "
+             "the dot is the FMU's CoM (x_com, y_com).",
              fontsize=7, color="0.4")
     fig.tight_layout()
     return fig
