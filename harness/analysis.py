@@ -12,6 +12,9 @@ import math
 
 import numpy as np
 
+# The rate helpers are shared with the core's reproduction table (pure numpy on result arrays).
+from skijump_fmu.reproduction import RATE_WINDOW, max_change_within, segment_rates  # noqa: F401 (re-exported)
+
 G = 9.81
 JOINTS = ("ankle", "knee", "hip")
 WINDOW_BEFORE = 0.05  # s before an event, for the zoomed windows (Fig. 4, rates)
@@ -67,8 +70,8 @@ SUMMARY_SPEC: dict[str, tuple[str, str]] = {
        for j in JOINTS},
     **{f"{j}_max_jump_E1": ("N.m", f"largest step of the {j} moment at a contact event around E1") for j in JOINTS},
     **{f"{j}_max_jump_E2": ("N.m", f"largest step of the {j} moment at a contact event around E2") for j in JOINTS},
-    "knee_rate_over_capacity": ("1", "knee max rate / bilateral capacity 4000 N.m/s"),
-    "ankle_rate_over_capacity": ("1", "ankle max rate / bilateral capacity 1200 N.m/s"),
+    "knee_rate_over_capacity": ("1", "knee: largest change within 10 ms / what 4000 N.m/s (bilateral) gives in 10 ms"),
+    "ankle_rate_over_capacity": ("1", "ankle: largest change within 10 ms / what 1200 N.m/s gives in 10 ms"),
     "energy_balance_error": ("J", "max |E(0) - E(t) - dissipated(t)| up to take-off"),
 }
 SUMMARY_KEYS = tuple(SUMMARY_SPEC)
@@ -84,39 +87,10 @@ HEADLINE_KEYS = ("takeoff_speed", "takeoff_speed_kmh", "inrun_time", "max_drag",
                  "energy_balance_error")
 
 
-def segment_rates(time: np.ndarray, value: np.ndarray, contact_events: np.ndarray) -> np.ndarray:
-    """d value / dt by differencing only inside runs of constant ``contact_events`` (NaN where undefined)."""
-    rate = np.full(len(time), np.nan)
-    if len(time) == 0:
-        return rate
-    breaks = np.flatnonzero(np.diff(contact_events) != 0) + 1
-    for seg in np.split(np.arange(len(time)), breaks):
-        if len(seg) >= 2:
-            rate[seg] = np.gradient(value[seg], time[seg])
-    return rate
-
-
 def event_jumps(value: np.ndarray, contact_events: np.ndarray) -> np.ndarray:
     """|value[i+1] - value[i]| across each sample pair where ``contact_events`` changes (one per change)."""
     idx = np.flatnonzero(np.diff(contact_events) != 0)
     return np.abs(value[idx + 1] - value[idx])
-
-
-def max_change_within(time: np.ndarray, value: np.ndarray, window: float = 0.01) -> float:
-    """Largest |value(t2) - value(t1)| with 0 < t2 - t1 <= window (spans jumps).
-
-    NaN if there are fewer than 2 samples or the sampling is coarser than ``window`` (it cannot resolve it).
-    """
-    if len(time) < 2:
-        return math.nan
-    dt = float(np.median(np.diff(time)))
-    if dt > window * (1 + 1e-9):
-        return math.nan
-    lags = max(1, int(round(window / dt)))
-    best = 0.0
-    for k in range(1, min(lags, len(value) - 1) + 1):
-        best = max(best, float(np.max(np.abs(value[k:] - value[:-k]))))
-    return best
 
 
 def event_times(res: np.ndarray) -> dict:
@@ -218,9 +192,11 @@ def summarize(res: np.ndarray, parameters: dict | None = None) -> dict:
                 s[f"{j}_max_jump_{name}"] = float(jumps.max()) if len(jumps) else 0.0
                 s[f"{j}_max_rate_{name}"] = _f(np.nanmax(rate[w])) if np.any(np.isfinite(rate[w])) else math.nan
     for j in RTD_PER_LEG:
-        both = [s[f"{j}_max_rate_E1"], s[f"{j}_max_rate_E2"]]
+        # The paper's measure (the moments step at contact events): the change within 10 ms
+        # against what the capacity delivers in 10 ms.
+        both = [s[f"{j}_max_change_10ms_E1"], s[f"{j}_max_change_10ms_E2"]]
         peak = max(both) if all(math.isfinite(b) for b in both) else math.nan
-        s[f"{j}_rate_over_capacity"] = _div(peak, capacity_rate(j))
+        s[f"{j}_rate_over_capacity"] = _div(peak, capacity_rate(j) * RATE_WINDOW)
     e0 = res["mechanical_energy"][0]
     s["energy_balance_error"] = _f(np.max(np.abs(e0 - res["mechanical_energy"][live] - res["dissipated_energy"][live])))
     return s

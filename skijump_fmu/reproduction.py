@@ -66,26 +66,33 @@ def event_times(result) -> list[float]:
     return [float(result["time"][np.argmax(ce >= k)]) for k in range(1, int(ce.max()) + 1)]
 
 
-def windowed_rate(time, values, window: float = RATE_WINDOW) -> np.ndarray:
-    """Largest |change| of ``values`` within ``window`` seconds ending at each sample, / window (unit/s)."""
-    dt = float(np.median(np.diff(time)))
-    lag = max(1, int(round(window / dt)))
-    rate = np.zeros_like(values)
-    for k in range(1, lag + 1):
-        diff = np.abs(values[k:] - values[:-k])
-        rate[k:] = np.maximum(rate[k:], diff)
-    return rate / window
-
-
-def smooth_rate(result, name: str) -> np.ndarray:
-    """d(name)/dt between contact events (unit/s), never differencing across an event."""
-    t, v, ce = result["time"], result[name], result["contact_events"]
-    rate = np.zeros_like(v)
-    for k in np.unique(ce):
-        sel = np.nonzero(ce == k)[0]
-        if len(sel) >= 3:
-            rate[sel] = np.gradient(v[sel], t[sel])
+def segment_rates(time: np.ndarray, value: np.ndarray, contact_events: np.ndarray) -> np.ndarray:
+    """d value / dt by differencing only inside runs of constant ``contact_events`` (NaN where undefined)."""
+    rate = np.full(len(time), np.nan)
+    if len(time) == 0:
+        return rate
+    breaks = np.flatnonzero(np.diff(contact_events) != 0) + 1
+    for seg in np.split(np.arange(len(time)), breaks):
+        if len(seg) >= 2:
+            rate[seg] = np.gradient(value[seg], time[seg])
     return rate
+
+
+def max_change_within(time: np.ndarray, value: np.ndarray, window: float = RATE_WINDOW) -> float:
+    """Largest |value(t2) - value(t1)| with 0 < t2 - t1 <= window (spans the steps at events).
+
+    NaN if there are fewer than 2 samples or the sampling is coarser than ``window`` (it cannot resolve it).
+    """
+    if len(time) < 2:
+        return math.nan
+    dt = float(np.median(np.diff(time)))
+    if dt > window * (1 + 1e-9):
+        return math.nan
+    lags = max(1, int(round(window / dt)))
+    best = 0.0
+    for k in range(1, min(lags, len(value) - 1) + 1):
+        best = max(best, float(np.max(np.abs(value[k:] - value[:-k]))))
+    return best
 
 
 def key_results(result) -> dict:
@@ -111,8 +118,9 @@ def key_results(result) -> dict:
     for joint in ("ankle", "knee", "hip"):
         m = r[f"{joint}_moment"]
         out[f"max_{joint}_moment"] = float(m[inrun].max())
-        out[f"max_{joint}_rate_10ms"] = float(windowed_rate(r["time"], m)[inrun].max())
-        out[f"max_{joint}_rate_smooth"] = float(np.abs(smooth_rate(r, f"{joint}_moment"))[inrun].max())
+        out[f"max_{joint}_rate_10ms"] = max_change_within(r["time"][inrun], m[inrun]) / RATE_WINDOW
+        rate = segment_rates(r["time"], m, r["contact_events"])[inrun]
+        out[f"max_{joint}_rate_smooth"] = float(np.nanmax(np.abs(rate)))
     return out
 
 
