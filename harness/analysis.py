@@ -12,8 +12,26 @@ import math
 
 import numpy as np
 
-# The rate helpers are shared with the core's reproduction table (pure numpy on result arrays).
-from skijump_fmu.reproduction import RATE_WINDOW, max_change_within, segment_rates  # noqa: F401 (re-exported)
+# The rate helpers are shared with the core's reproduction table (pure numpy on result arrays). They are
+# imported lazily, at first use: importing the harness must not import the core. A Python-hosted FMU uses
+# whatever `skijump_fmu` is already in sys.modules, so an import here, before the FMU loads, would make the
+# FMU run the source tree's core instead of its own bundled copy. After a simulation the import resolves
+# to the FMU's copy (tests/test_harness_cli.py checks both).
+RATE_WINDOW = 0.01  # s, the paper's "within 10 ms"
+
+
+def segment_rates(time, value, contact_events):
+    """d value / dt differenced only within runs of constant ``contact_events`` (skijump_fmu.reproduction)."""
+    from skijump_fmu.reproduction import segment_rates as impl
+
+    return impl(time, value, contact_events)
+
+
+def max_change_within(time, value, window: float = RATE_WINDOW):
+    """Largest change within ``window`` s, spanning steps (skijump_fmu.reproduction)."""
+    from skijump_fmu.reproduction import max_change_within as impl
+
+    return impl(time, value, window)
 
 G = 9.81
 JOINTS = ("ankle", "knee", "hip")

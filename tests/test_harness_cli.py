@@ -157,18 +157,26 @@ def test_invalid_parameter_is_reported_by_the_fmu(tmp_path, fmu):
 
 
 def test_the_harness_runs_the_fmus_bundled_model_not_the_source_tree(tmp_path, fmu):
-    """The FMU backend never imports the core itself, so the model that runs is the FMU's own copy."""
+    """Importing the harness (CLI included) never imports the core, so the model that runs is the FMU's own
+    bundled copy; the summary's shared rate helpers then come from that copy too."""
     code = ("import sys\n"
+            "import harness.cli, harness.figures, harness.sweep\n"
+            "print('core imported early:', 'skijump_fmu' in sys.modules)\n"
             "from harness import backend\n"
-            "res = backend.simulate({'start_distance': 10.0}, 0.5, 0.1)\n"
-            "import skijump_fmu\n"
+            "from harness.analysis import summarize\n"
+            "res = backend.simulate({'start_distance': 10.0}, 0.5, 0.01)\n"
+            "summarize(res)\n"
+            "import skijump_fmu, skijump_fmu.reproduction\n"
             "print(skijump_fmu.__file__)\n"
+            "print(skijump_fmu.reproduction.__file__)\n"
             "print(res['speed'][-1])\n"
             "sys.stdout.flush()\n"
             "import os; os._exit(0)\n")
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                           check=True, timeout=300)
-    path, speed = proc.stdout.split()
-    assert "/resources/" in path and not path.startswith(str(ROOT / "skijump_fmu"))
+    early, core, reproduction, speed = proc.stdout.splitlines()
+    assert early == "core imported early: False"
+    for path in (core, reproduction):
+        assert "/resources/skijump_fmu/" in path and not path.startswith(str(ROOT / "skijump_fmu")), path
     assert float(speed) > 1.0
