@@ -281,6 +281,31 @@ def write_cross_check(fmu: Path, out_dir: Path) -> dict[str, Path]:
     return paths
 
 
+# --- sources ------------------------------------------------------------------------------------------
+def bundle_name() -> str:
+    """Unique import name of the bundled core: ``skijump_inrun_core_<digest of its sources>``."""
+    digest = hashlib.sha256()
+    for path in sorted(CORE_PACKAGE.rglob("*.py")):
+        if "__pycache__" not in path.parts:
+            digest.update(path.relative_to(CORE_PACKAGE).as_posix().encode() + b"\0" + path.read_bytes() + b"\0")
+    return f"skijump_inrun_core_{digest.hexdigest()[:12]}"
+
+
+def stage_sources(stage: Path) -> tuple[Path, Path]:
+    """Copy the slave and the core, the core under its unique name, with the slave's import line rewritten."""
+    name = bundle_name()
+    stage.mkdir(parents=True)
+    bundle = stage / name
+    shutil.copytree(CORE_PACKAGE, bundle, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    source = SLAVE_SCRIPT.read_text(encoding="utf-8")
+    line = 'CORE_PACKAGE = "skijump_fmu"'
+    if source.count(line) != 1:
+        raise BuildError(f"{SLAVE_SCRIPT.name} must contain the line {line!r} exactly once")
+    slave = stage / SLAVE_SCRIPT.name
+    slave.write_text(source.replace(line, f'CORE_PACKAGE = "{name}"'), encoding="utf-8")
+    return slave, bundle
+
+
 # --- main --------------------------------------------------------------------------------------------
 def build(out_dir: Path, reference: bool = True) -> dict:
     """Build, post-process and validate the FMU into ``out_dir``; return a summary dict."""
@@ -295,8 +320,9 @@ def build(out_dir: Path, reference: bool = True) -> dict:
     target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with tempfile.TemporaryDirectory(prefix="skijump_build_") as tmp:
         tmp = Path(tmp)
+        slave, bundle = stage_sources(tmp / "src")
         built = pythonfmu_builder.FmuBuilder.build_FMU(
-            SLAVE_SCRIPT, dest=tmp / "raw", project_files=[CORE_PACKAGE],
+            slave, dest=tmp / "raw", project_files=[bundle],
             canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
         )
         with zipfile.ZipFile(built) as zin:

@@ -27,14 +27,20 @@ FMU state: ``_get_fmu_state``/``_set_fmu_state`` save and restore the *whole* co
 
 from __future__ import annotations
 
+import importlib
 import pickle
 
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real
 from pythonfmu.default_experiment import DefaultExperiment
 from pythonfmu.enums import Fmi2Status
 
-from skijump_fmu import InputError, InrunModel, ParameterError
-from skijump_fmu.interface import VARIABLES
+#: Import name of the model core. build_fmu.py rewrites this line to the unique name under which it
+#: bundles the core in resources/, so a host that has imported the source tree's ``skijump_fmu`` (or
+#: another build of this FMU) never shadows this FMU's own copy (modules are shared per process).
+CORE_PACKAGE = "skijump_fmu"
+_core = importlib.import_module(CORE_PACKAGE)
+InputError, InrunModel, ParameterError = _core.InputError, _core.InrunModel, _core.ParameterError
+VARIABLES = importlib.import_module(f"{CORE_PACKAGE}.interface").VARIABLES
 
 _TYPES = {"Real": Real, "Integer": Integer, "Boolean": Boolean}
 _STATE_FORMAT = "skijump_inrun-state-1"

@@ -32,11 +32,21 @@ def test_fmutool_check_passes(fmu):
 def test_zip_layout(fmu):
     with zipfile.ZipFile(fmu) as z:
         names = set(z.namelist())
+    # The core is bundled under a unique name (a digest of its sources), so nothing a host has
+    # imported can shadow it; the adapter imports that name.
+    from build_fmu import bundle_name
+
+    core = f"resources/{bundle_name()}/"
+    assert bundle_name().startswith("skijump_inrun_core_")
     assert {"modelDescription.xml", "binaries/linux64/skijump_inrun.so", "binaries/win64/skijump_inrun.dll",
-            "resources/slavemodule.txt", "resources/skijump_inrun.py", "resources/skijump_fmu/__init__.py",
-            "resources/skijump_fmu/interface.py", "resources/skijump_fmu/model.py"} <= names
+            "resources/slavemodule.txt", "resources/skijump_inrun.py", core + "__init__.py",
+            core + "interface.py", core + "model.py"} <= names
     assert not [n for n in names if "__pycache__" in n or n.endswith(".pyc")]
-    bundled = {n.removeprefix("resources/skijump_fmu/") for n in names if n.startswith("resources/skijump_fmu/")}
+    assert not [n for n in names if n.startswith("resources/skijump_fmu/")]
+    with zipfile.ZipFile(fmu) as z:
+        adapter = z.read("resources/skijump_inrun.py").decode()
+    assert f'CORE_PACKAGE = "{bundle_name()}"' in adapter
+    bundled = {n.removeprefix(core) for n in names if n.startswith(core)}
     shipped = {p.relative_to(ROOT / "skijump_fmu").as_posix() for p in (ROOT / "skijump_fmu").rglob("*.py")
                if "__pycache__" not in p.parts}
     assert shipped <= bundled
@@ -70,17 +80,20 @@ def test_missing_build_package_is_named(tmp_path):
 
 
 def test_fmu_runs_on_its_bundled_core(fmu, tmp_path):
-    """Without the source tree on sys.path, the FMU imports skijump_fmu from its own resources/."""
+    """The FMU imports its core from its own resources/, even when the host has imported the source
+    tree's skijump_fmu first (modules are shared per process)."""
+    from build_fmu import bundle_name
+
     code = (
         "import sys\n"
-        "assert 'skijump_fmu' not in sys.modules\n"
+        "import skijump_fmu\n"
         "from fmpy import simulate_fmu\n"
         f"r = simulate_fmu({fmu!r}, stop_time=0.05, output_interval=0.01)\n"
-        "print(sys.modules['skijump_fmu'].__file__)\n"
+        f"print(sys.modules[{bundle_name()!r}].__file__)\n"
         "print(r['distance'][-1])\n"
     )
     env = build_env()
-    env.pop("PYTHONPATH", None)
+    env["PYTHONPATH"] = str(ROOT)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, cwd=tmp_path,
                           check=False)
     assert finished(proc, last_line_prefix=""), (proc.returncode, proc.stderr)
