@@ -12,40 +12,9 @@ import math
 
 import numpy as np
 
-# The rate helpers are shared with the core's reproduction table: skijump_fmu/reproduction.py, a standalone
-# module (numpy and the standard library only). The harness loads that file from its own distribution under
-# a private module name and never imports the `skijump_fmu` package, because
-# * a Python-hosted FMU uses whatever `skijump_fmu` is already in sys.modules: importing the package here
-#   would make the FMU run the source tree's core instead of its own bundled copy;
-# * the FMU's bundled copy may be older than the harness (an FMU built before a change), so the helpers must
-#   not come from it either. tests/test_harness_cli.py checks both.
-RATE_WINDOW = 0.01  # s, the paper's "within 10 ms"
-_SHARED = None
-
-
-def _shared():
-    global _SHARED
-    if _SHARED is None:
-        import importlib.util
-        from pathlib import Path
-
-        path = Path(__file__).resolve().parent.parent / "skijump_fmu" / "reproduction.py"
-        spec = importlib.util.spec_from_file_location("harness._shared_reproduction", path)
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-        _SHARED = module
-    return _SHARED
-
-
-def segment_rates(time, value, contact_events):
-    """d value / dt differenced only within runs of constant ``contact_events`` (shared with the core)."""
-    return _shared().segment_rates(time, value, contact_events)
-
-
-def max_change_within(time, value, window: float = RATE_WINDOW):
-    """Largest change within ``window`` s, spanning steps (shared with the core's reproduction table)."""
-    return _shared().max_change_within(time, value, window)
-
+# The rate helpers are shared with the core's reproduction table (pure numpy on result arrays). Importing
+# the core here is safe: the FMU bundles its own copy under a unique name, so it never runs this one.
+from skijump_fmu.reproduction import RATE_WINDOW, max_change_within, segment_rates  # noqa: E402, F401
 
 G = 9.81
 JOINTS = ("ankle", "knee", "hip")

@@ -157,28 +157,23 @@ def test_invalid_parameter_is_reported_by_the_fmu(tmp_path, fmu):
 
 
 def test_the_harness_runs_the_fmus_bundled_model_not_the_source_tree(tmp_path, fmu):
-    """Importing the harness (CLI included) never imports the core, so the model that runs is the FMU's own
-    bundled copy; the summary's shared rate helpers come from the harness's distribution, not the FMU."""
+    """The harness imports the source tree's skijump_fmu (for the shared analysis helpers), yet the model that
+    runs is the FMU's own bundled copy, which lives under a unique name in the FMU's resources/."""
     code = ("import sys\n"
-            "import harness.cli, harness.figures, harness.sweep\n"
-            "print('core imported early:', 'skijump_fmu' in sys.modules)\n"
             "from harness import backend\n"
             "from harness.analysis import summarize\n"
             "res = backend.simulate({'start_distance': 10.0}, 0.5, 0.01)\n"
             "summarize(res)\n"
-            "import skijump_fmu\n"
-            "from harness import analysis\n"
-            "print(skijump_fmu.__file__)\n"
-            "print(analysis._shared().__file__)\n"
+            "print(sys.modules['skijump_fmu'].__file__)\n"
+            "bundled = [m for m in sys.modules if m.startswith('skijump_inrun_core_') and '.' not in m]\n"
+            "print(sys.modules[bundled[0]].__file__ if len(bundled) == 1 else bundled)\n"
             "print(res['speed'][-1])\n"
             "sys.stdout.flush()\n"
             "import os; os._exit(0)\n")
     env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "SKIJUMP_FMU": fmu, "PYTHONPATH": str(ROOT)}
     proc = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=env, capture_output=True, text=True,
                           check=True, timeout=300)
-    early, core, shared, speed = proc.stdout.splitlines()
-    assert early == "core imported early: False"
-    assert "/resources/skijump_fmu/" in core and not core.startswith(str(ROOT / "skijump_fmu"))
-    # the summary's rate helpers come from the harness's own distribution, whatever the FMU bundles
-    assert shared == str(ROOT / "skijump_fmu" / "reproduction.py")
+    source, bundled, speed = proc.stdout.splitlines()
+    assert source.startswith(str(ROOT / "skijump_fmu"))
+    assert "/resources/skijump_inrun_core_" in bundled and not bundled.startswith(str(ROOT))
     assert float(speed) > 1.0
