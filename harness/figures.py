@@ -25,12 +25,8 @@ from harness.analysis import (  # noqa: E402
     segment_rates,
 )
 
-# Stick-figure drawing only (schematic; the FMU does not output joint positions). Segment lengths scale
-# with body_height as in MODEL.md section 4: leg 0.246 H, thigh 0.245 H, hip to top of head 0.457 H.
-# As in skijump_fmu/body.py, the ankle is drawn above the middle of the base, 0.15 m (at 1.75 m) high.
-# The CoM dot is the FMU's x_com, y_com output.
-LEG, THIGH, TRUNK = 0.246, 0.245, 0.457
-ANKLE_BACK, ANKLE_UP = 0.5, 0.15 / 1.75
+# Stick figures are drawn from the FMU's joint-position outputs (x_ankle ... y_head); the CoM dot is its
+# x_com, y_com output. Only the support base's back end is derived: contact_length behind the toe.
 COLORS = ("tab:blue", "tab:red", "tab:green", "tab:purple", "tab:orange", "tab:brown")
 JOINT_LABEL = {"ankle": "ankle (+ plantar flexion)", "knee": "knee (+ extension)", "hip": "hip (+ extension)"}
 
@@ -41,21 +37,13 @@ def _u(deg):
 
 
 def stick_points(row, parameters: dict) -> dict:
-    """Schematic joint positions (m) of one result row: toe, heel, ankle, knee, hip, head."""
-    h = float(parameters.get("body_height", 1.75))
+    """Joint positions (m) of one result row: toe, heel (back of the base), ankle, knee, hip, head."""
     base = float(parameters.get("contact_length", 0.9))
     phi1 = float(row["foot_angle"])
     u, n = _u(phi1), _u(phi1 + 90.0)
     toe = np.array([row["x_toe"], row["y_toe"]])
-    heel = toe - base * u
-    ankle = toe - ANKLE_BACK * base * u + ANKLE_UP * h * n
-    phi2 = phi1 + float(row["ankle_angle"])
-    knee = ankle + LEG * h * _u(phi2)
-    phi3 = phi2 + 180.0 - float(row["knee_angle"])
-    hip = knee + THIGH * h * _u(phi3)
-    phi4 = phi3 + 180.0 + float(row["hip_angle"])
-    head = hip + TRUNK * h * _u(phi4)
-    return {"toe": toe, "heel": heel, "ankle": ankle, "knee": knee, "hip": hip, "head": head, "u": u, "n": n}
+    points = {name: np.array([row[f"x_{name}"], row[f"y_{name}"]]) for name in ("ankle", "knee", "hip", "head")}
+    return {"toe": toe, "heel": toe - base * u, **points, "u": u, "n": n}
 
 
 def draw_stick(ax, row, parameters, color="k", alpha=1.0, forces=True, force_scale=1e-3, label=None):
@@ -198,7 +186,7 @@ def figure2(res, parameters, title=""):
         axi.set_xlabel("x (m)")
         axi.set_ylabel("y (m)")
         axi.grid(alpha=0.3)
-    fig.text(0.01, 0.005, "Stick figures drawn from the FMU outputs with the geometry of skijump_fmu/body.py; "
+    fig.text(0.01, 0.005, "Stick figures drawn from the FMU's joint-position outputs; "
              "the dot is the FMU's CoM (x_com, y_com).",
              fontsize=7, color="0.4")
     fig.tight_layout()

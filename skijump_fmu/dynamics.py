@@ -140,6 +140,7 @@ class RigidDummy:
             self.seg.append((s.mass, s.inertia, bx, by, math.cos(th), math.sin(th), lw, s.depth * s.width))
         # Sub-chains above each joint (ankle: leg+thigh+UB; knee: thigh+UB; hip: UB): joint point,
         # mass, CoM offset from the joint and inertia about the joint (foot frame; rigid posture).
+        self.points = (lay["ankle"], lay["knee"], lay["hip"], lay["head"])  # foot frame (m)
         self.subchains = []
         for j, point in enumerate((lay["ankle"], lay["knee"], lay["hip"])):
             above = self.seg[j + 1:]
@@ -252,7 +253,12 @@ class RigidDummy:
         drag = (air[0][0] + air[1][0] + air[2][0] + air[3][0], air[0][1] + air[1][1] + air[2][1] + air[3][1])
         lift = (air[0][2] + air[1][2] + air[2][2] + air[3][2], air[0][3] + air[1][3] + air[2][3] + air[3][3])
         m = self.mass
+        joints = {}
+        for name, (bx, by) in zip(("ankle", "knee", "hip", "head"), self.points):
+            joints["x_" + name] = xf + bx * ux + by * wx
+            joints["y_" + name] = yf + bx * uy + by * wy
         return {
+            **joints,
             "x_toe": xf, "y_toe": yf, "speed": v, "sigma_dd": sdd,
             "x_com": xc, "y_com": yc, "vx_com": vxc, "vy_com": vyc,
             "foot_angle": np.arctan2(uy, ux) if xp is np else math.atan2(uy, ux), "omega": omega, "alpha": alpha,
@@ -297,7 +303,7 @@ class DrivenBody:
         self.chain = np.array([[0.0, 0.0, 0.0], [leg.com, 0.0, 0.0], [leg.length, thigh.com, 0.0],
                                [leg.length, thigh.length, ub.com]])
         self.foot_points = np.array([body.foot_com, body.ankle, body.ankle, body.ankle])  # foot-frame arm
-        self.lengths = (leg.length, thigh.length)
+        self.lengths = (leg.length, thigh.length, ub.length)
 
     def solve(self, config, q, qd, tau, wind_x, wind_y, hold):
         """Accelerations, contact forces and joint moments.
@@ -379,9 +385,13 @@ class DrivenBody:
         qdd, nf, nb = x[:4], x[4], x[5]
         zdd = tmat @ qdd + bvec
         acc = jac @ zdd + bias
-        return {"qdd": qdd, "nf": nf, "nb": nb, "tau": tau, "theta": theta, "thd": thd, "pos": pos, "vel": vel,
-                "acc": acc, "fair": fair, "drag": drag, "lift": lift, "toe": (xf, yf), "t_f": t_f, "n_f": n_f,
-                "t_b": t_b, "n_b": n_b, "back": (xb, yb), "sbp": sbp, "phi": phi}
+        ankle = np.array([xf, yf]) + fp[1]
+        knee = ankle + self.lengths[0] * e[1]
+        hip = knee + self.lengths[1] * e[2]
+        joints = {"ankle": ankle, "knee": knee, "hip": hip, "head": hip + self.lengths[2] * e[3]}
+        return {"joints": joints, "qdd": qdd, "nf": nf, "nb": nb, "tau": tau, "theta": theta, "thd": thd, "pos": pos,
+                "vel": vel, "acc": acc, "fair": fair, "drag": drag, "lift": lift, "toe": (xf, yf), "t_f": t_f,
+                "n_f": n_f, "t_b": t_b, "n_b": n_b, "back": (xb, yb), "sbp": sbp, "phi": phi}
 
     def evaluate(self, config, q, qd, tau, wind_x, wind_y, hold, full=False):
         """State derivative pieces ``(qdd, dissipated_power)``, or with ``full`` every output (SI, rad)."""
@@ -404,7 +414,9 @@ class DrivenBody:
         m_air = float(np.sum(rel[:, 0] * r["fair"][:, 1] - rel[:, 1] * r["fair"][:, 0]))
         n_total = nf + nb
         energy = 0.5 * float(m @ np.sum(vel**2, axis=1) + self.inertias @ r["thd"] ** 2) + G * float(m @ pos[:, 1])
+        joints = {f"{axis}_{name}": float(p[i]) for name, p in r["joints"].items() for i, axis in enumerate("xy")}
         return {
+            **joints,
             "x_toe": r["toe"][0], "y_toe": r["toe"][1], "speed": sd, "sigma_dd": r["qdd"][0],
             "x_com": xc[0], "y_com": xc[1], "vx_com": vc[0], "vy_com": vc[1],
             "foot_angle": r["phi"], "omega": r["thd"][0], "alpha": math.nan,

@@ -177,6 +177,15 @@ OUTPUTS: tuple[Variable, ...] = (
     _o("takeoff", "1", "True once the toe has passed the table edge.", kind="Boolean"),
     _o("takeoff_time", "s", "Take-off time interpolated to the edge; 0 until take-off."),
     _o("takeoff_speed", "m/s", "Take-off speed interpolated to the edge; 0 until take-off."),
+    # Joint positions (appended, so earlier value references stay put): the stick figure, exactly.
+    _o("x_ankle", "m", "Ankle joint x (world frame)."),
+    _o("y_ankle", "m", "Ankle joint y (world frame)."),
+    _o("x_knee", "m", "Knee joint x (world frame)."),
+    _o("y_knee", "m", "Knee joint y (world frame)."),
+    _o("x_hip", "m", "Hip joint x (world frame)."),
+    _o("y_hip", "m", "Hip joint y (world frame)."),
+    _o("x_head", "m", "Top of the head x (world frame; the upper body's far end)."),
+    _o("y_head", "m", "Top of the head y (world frame)."),
 )
 
 # Not part of the contract (INTERFACE.md): read by the FMU's linux64 status shim

@@ -370,7 +370,8 @@ class InrunModel:
         for name in ("x_toe", "y_toe", "x_com", "y_com", "vx_com", "vy_com", "normal_force", "normal_force_front",
                      "normal_force_back", "friction_force", "drag_force", "lift_force", "cop_from_toe", "cop_arm",
                      "moment_normal", "moment_friction", "moment_air", "moment_total", "angular_momentum",
-                     "ankle_moment", "knee_moment", "hip_moment", "mechanical_energy"):
+                     "ankle_moment", "knee_moment", "hip_moment", "mechanical_energy", "x_ankle", "y_ankle",
+                     "x_knee", "y_knee", "x_hip", "y_hip", "x_head", "y_head"):
             out[name] = r[name]
         out["foot_angle"] = r["foot_angle"] * deg
         for i, joint in enumerate(("ankle", "knee", "hip")):

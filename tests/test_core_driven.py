@@ -62,3 +62,22 @@ def test_absolute_mode_with_the_holding_moments_holds():
     out = absolute.outputs()
     assert abs(out["knee_angle"] - 77.0) < 1e-6 and abs(out["hip_angle"] - 32.0) < 1e-6
     assert hold["knee_moment"] > 0.0
+
+
+def test_joint_positions_follow_the_posture():
+    """The joint-position outputs sit at the segment lengths of the body, in both modes, and move
+    when a moment offset bends the posture."""
+    from skijump_fmu.body import Body
+
+    leg, thigh, ub = (s.length for s in Body().segments[1:])
+    for params in ({}, {"driven": 1}):
+        r = simulate(params, stop_time=6.0, output_interval=0.05)
+        for (a, b), length in ((("ankle", "knee"), leg), (("knee", "hip"), thigh), (("hip", "head"), ub)):
+            d = np.hypot(r[f"x_{b}"] - r[f"x_{a}"], r[f"y_{b}"] - r[f"y_{a}"])
+            assert np.max(np.abs(d - length)) < 1e-12
+    still = simulate({"start_distance": 60.0}, stop_time=0.5, output_interval=0.05)
+    pushed = InrunModel(start_distance=60.0)
+    pushed.initialize()
+    pushed.inputs["knee_moment_offset"] = 30.0
+    pushed.advance(0.5)
+    assert abs(pushed.outputs()["y_hip"] - still["y_hip"][-1]) > 1e-3
