@@ -415,22 +415,12 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _fmu_library_mapped() -> bool:
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
-            return any("/binaries/linux64/" in line for line in maps)
-    except OSError:
-        return False
-
-
 if __name__ == "__main__":
     status = main()
-    # The cross-check run loaded the FMU into this process. pythonfmu 0.7.0 keeps its library mapped after
-    # fmi2FreeInstance, and the library's clean-up, run after the interpreter's finalisation, sometimes
-    # aborts the process ("corrupted double-linked list") after all the work is done. Everything is written
-    # and flushed by now, so skip that clean-up and report this build's own status.
-    sys.stdout.flush()
-    sys.stderr.flush()
-    if _fmu_library_mapped():
-        os._exit(status)
+    # The cross-check run loaded the FMU into this process: skip pythonfmu's exit-time clean-up, which
+    # sometimes aborts after all the work is done (see harness/fmu_exit.py).
+    sys.path.insert(0, str(ROOT))
+    from harness.fmu_exit import exit_now
+
+    exit_now(status)
     sys.exit(status)

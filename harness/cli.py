@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from pathlib import Path
 
 from harness import backend
 from harness.analysis import results_table
+from harness.fmu_exit import exit_now
 from harness.scenario import ScenarioError, load, shipped_names
 
 DEFAULT_SCENARIO = "k120-hrs"
@@ -270,20 +270,12 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def _fmu_library_mapped() -> bool:
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
-            return any("/binaries/linux64/" in line for line in maps)
-    except OSError:
-        return False
-
-
 def main(argv=None) -> int:
     """Run the command line; ``argv`` None means "as a program" (``python -m harness``, ``skijump-harness``).
 
     As a program, once the FMU's library has been loaded into this process, the process ends with
     ``os._exit(status)`` after flushing: pythonfmu 0.7.0's library clean-up runs after the interpreter's
-    finalisation and sometimes aborts the process after all the work is done (see build_fmu.py).
+    finalisation and sometimes aborts the process after all the work is done (see harness/fmu_exit.py).
     """
     as_program = argv is None
     args = build_parser().parse_args(argv)
@@ -292,10 +284,8 @@ def main(argv=None) -> int:
     except (ScenarioError, backend.FmuNotFoundError, backend.SimulationError, ValueError) as err:
         print(f"error: {err}", file=sys.stderr)
         status = 2
-    if as_program and _fmu_library_mapped():
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(status)
+    if as_program:
+        exit_now(status)
     return status
 
 

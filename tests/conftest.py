@@ -15,6 +15,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from harness.fmu_exit import fmu_library_mapped
+
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_IDENTIFIER = "skijump_inrun"
 
@@ -34,14 +36,6 @@ HEAP_ABORT_MESSAGES = ("corrupted double-linked list", "corrupted unsorted chunk
                        "malloc():")
 _session_status: list[int] = []
 
-
-def fmu_library_mapped() -> bool:
-    """True if a pythonfmu-built FMU library (.../binaries/linux64/*.so) is mapped into this process."""
-    try:
-        with open("/proc/self/maps", encoding="utf-8", errors="replace") as maps:
-            return any("/binaries/linux64/" in line for line in maps)
-    except OSError:
-        return False
 
 
 def pytest_sessionfinish(session, exitstatus):
