@@ -228,9 +228,3 @@ class Track:
         from scipy.optimize import brentq
 
         return brentq(gap, sigma_back + 0.5 * chord, sigma_back + 1.5 * chord, xtol=1e-14, rtol=1e-15)
-
-    def profile_xy(self, start: float | None = None, step: float = 0.25) -> np.ndarray:
-        """Track polyline from ``start`` (default: top of the straight) to the edge, shape (n, 2) (m)."""
-        start = self.top if start is None else start
-        sig = np.append(np.arange(start, self.edge, step), self.edge)
-        return np.array([self.at(s)[:2] for s in sig])

@@ -441,17 +441,6 @@ class InrunModel:
             cache = st["cache"] = (inputs, out)
         return dict(cache[1])
 
-    def evaluate_full(self) -> dict:
-        """Internal quantities at the current state (SI, rad), for tests and diagnostics."""
-        st = self._require()
-        config, y, _ = self._current()
-        inputs = st["inputs"]
-        if st["driven"]:
-            tau = (inputs["ankle_moment_offset"], inputs["knee_moment_offset"], inputs["hip_moment_offset"])
-            return self._derived["driven"].evaluate(config, y[:4], y[4:8], tau, inputs["wind_x"], inputs["wind_y"],
-                                                    self._hold_mode(), full=True)
-        return self._derived["rigid"].evaluate(config, y[0], y[1], inputs["wind_x"], inputs["wind_y"], full=True)
-
     @property
     def events(self) -> list[Event]:
         """The contact events of this hill and base, in the order they occur."""
