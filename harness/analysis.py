@@ -114,7 +114,8 @@ def _before(res, t_event):
     return int(idx[-1]) if len(idx) else None
 
 
-def _window(res, t_event):
+def event_window(res, t_event):
+    """Rows from WINDOW_BEFORE before to WINDOW_AFTER after ``t_event`` (s); none if it was not reached."""
     t = res["time"]
     if not math.isfinite(t_event):
         return np.zeros(len(t), bool)
@@ -186,7 +187,7 @@ def summarize(res: np.ndarray, parameters: dict | None = None) -> dict:
         m = res[f"{j}_moment"]
         rate = np.abs(segment_rates(t, m, ce))
         for name in ("E1", "E2"):
-            w = _window(res, ev[name])
+            w = event_window(res, ev[name])
             if np.count_nonzero(w) >= 2:
                 s[f"{j}_max_change_10ms_{name}"] = max_change_within(t[w], m[w])
                 jumps = event_jumps(m[w], ce[w])

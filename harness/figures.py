@@ -18,10 +18,9 @@ import numpy as np  # noqa: E402
 from harness.analysis import (  # noqa: E402
     JOINTS,
     RTD_PER_LEG,
-    WINDOW_AFTER,
-    WINDOW_BEFORE,
     capacity_rate,
     event_times,
+    event_window,
     segment_rates,
 )
 
@@ -251,18 +250,21 @@ def figure3(runs, align_e1: bool | None = None):
     return fig
 
 
+def _event_windows(res):
+    """``(column, rows, time relative to the event in ms)`` around E1 (column 0) and E2 (column 1), if reached."""
+    ev = event_times(res)
+    for col, name in enumerate(("E1", "E2")):
+        w = event_window(res, ev[name])
+        if w.any():
+            yield col, w, 1000 * (res["time"][w] - ev[name])
+
+
 def figure4(runs):
     """Paper Fig. 4: joint moments zoomed around E1 and E2 (time relative to the event, ms)."""
     fig, axes = plt.subplots(3, 2, figsize=(10, 9), sharex="col")
     for k, (label, res) in enumerate(runs):
         c = COLORS[k % len(COLORS)]
-        ev = event_times(res)
-        for col, name in enumerate(("E1", "E2")):
-            te = ev[name]
-            if not math.isfinite(te):
-                continue
-            w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER)
-            tr = 1000 * (res["time"][w] - te)
+        for col, w, tr in _event_windows(res):
             ce = res["contact_events"][w]
             for row, j in enumerate(JOINTS):
                 ax = axes[row, col]
@@ -295,13 +297,7 @@ def figure_rates(runs):
     fig, axes = plt.subplots(3, 3, figsize=(13, 9), gridspec_kw={"width_ratios": [1, 1, 0.8]})
     for k, (label, res) in enumerate(runs):
         c = COLORS[k % len(COLORS)]
-        ev = event_times(res)
-        for col, name in enumerate(("E1", "E2")):
-            te = ev[name]
-            if not math.isfinite(te):
-                continue
-            w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER)
-            tr = 1000 * (res["time"][w] - te)
+        for col, w, tr in _event_windows(res):
             for row, j in enumerate(JOINTS):
                 m = res[f"{j}_moment"]
                 r = np.abs(segment_rates(res["time"], m, res["contact_events"]))[w]
@@ -322,9 +318,7 @@ def figure_rates(runs):
         for row, j in enumerate(JOINTS):
             vals = []
             for name in ("E1", "E2"):
-                te = ev[name]
-                w = (res["time"] >= te - WINDOW_BEFORE) & (res["time"] <= te + WINDOW_AFTER) \
-                    if math.isfinite(te) else np.zeros(len(res), bool)
+                w = event_window(res, ev[name])
                 vals.append(max_change_within(res["time"][w], res[f"{j}_moment"][w]) if w.sum() > 1 else 0)
             axes[row, 2].bar(np.arange(2) + (k - (len(runs) - 1) / 2) * width, vals, width,
                              color=COLORS[k % len(COLORS)], label=label)
