@@ -259,9 +259,9 @@ class RigidDummy:
             joints["y_" + name] = yf + bx * uy + by * wy
         return {
             **joints,
-            "x_toe": xf, "y_toe": yf, "speed": v, "sigma_dd": sdd,
+            "x_toe": xf, "y_toe": yf, "speed": v,
             "x_com": xc, "y_com": yc, "vx_com": vxc, "vy_com": vyc,
-            "foot_angle": np.arctan2(uy, ux) if xp is np else math.atan2(uy, ux), "omega": omega, "alpha": alpha,
+            "foot_angle": np.arctan2(uy, ux) if xp is np else math.atan2(uy, ux),
             "normal_force": n_total, "normal_force_front": nf, "normal_force_back": nb,
             "friction_force": cf * n_total,
             "drag_force": xp.hypot(*drag), "lift_force": xp.hypot(*lift),
@@ -271,7 +271,6 @@ class RigidDummy:
             "ankle_moment": ankle_m, "knee_moment": knee_m, "hip_moment": hip_m,
             "mechanical_energy": 0.5 * m * (vxc * vxc + vyc * vyc) + 0.5 * self.inertia * omega * omega
             + m * G * yc,
-            "dissipated_power": k["pdiss"],
         }
 
 
@@ -383,14 +382,12 @@ class DrivenBody:
         a_dyn = np.column_stack([mt, -col_f, -col_b])
         x = np.linalg.solve(a_dyn, rhs + sel @ tau)
         qdd, nf, nb = x[:4], x[4], x[5]
-        zdd = tmat @ qdd + bvec
-        acc = jac @ zdd + bias
         ankle = np.array([xf, yf]) + fp[1]
         knee = ankle + self.lengths[0] * e[1]
         hip = knee + self.lengths[1] * e[2]
         joints = {"ankle": ankle, "knee": knee, "hip": hip, "head": hip + self.lengths[2] * e[3]}
         return {"joints": joints, "qdd": qdd, "nf": nf, "nb": nb, "tau": tau, "theta": theta, "thd": thd, "pos": pos,
-                "vel": vel, "acc": acc, "fair": fair, "drag": drag, "lift": lift, "toe": (xf, yf), "t_f": t_f,
+                "vel": vel, "fair": fair, "drag": drag, "lift": lift, "toe": (xf, yf), "t_f": t_f,
                 "n_f": n_f, "t_b": t_b, "n_b": n_b, "back": (xb, yb), "sbp": sbp, "phi": phi}
 
     def evaluate(self, config, q, qd, tau, wind_x, wind_y, hold, full=False):
@@ -417,9 +414,9 @@ class DrivenBody:
         joints = {f"{axis}_{name}": float(p[i]) for name, p in r["joints"].items() for i, axis in enumerate("xy")}
         return {
             **joints,
-            "x_toe": r["toe"][0], "y_toe": r["toe"][1], "speed": sd, "sigma_dd": r["qdd"][0],
+            "x_toe": r["toe"][0], "y_toe": r["toe"][1], "speed": sd,
             "x_com": xc[0], "y_com": xc[1], "vx_com": vc[0], "vy_com": vc[1],
-            "foot_angle": r["phi"], "omega": r["thd"][0], "alpha": math.nan,
+            "foot_angle": r["phi"],
             "normal_force": n_total, "normal_force_front": nf, "normal_force_back": nb,
             "friction_force": cf * n_total,
             "drag_force": float(np.hypot(*r["drag"])), "lift_force": float(np.hypot(*r["lift"])),
@@ -428,5 +425,5 @@ class DrivenBody:
             "moment_normal": m_normal, "moment_friction": m_fric, "moment_air": m_air,
             "moment_total": m_normal + m_fric + m_air, "angular_momentum": ang,
             "ankle_moment": r["tau"][0], "knee_moment": r["tau"][1], "hip_moment": r["tau"][2],
-            "mechanical_energy": energy, "dissipated_power": pdiss, "qdd": r["qdd"],
+            "mechanical_energy": energy,
         }
