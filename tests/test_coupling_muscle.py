@@ -37,7 +37,7 @@ def env() -> dict:
 @pytest.fixture(scope="module")
 def muscle_fmu(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("muscle_dist")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_muscle_fmu.py"), "--out-dir", str(out)],
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--only", "muscle", "--out-dir", str(out)],
                           capture_output=True, text=True, env=env(), cwd=out, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return out / "muscle_torque.fmu"

@@ -53,7 +53,8 @@ def test_summary_names_platforms_and_size(fmu_build):
 
 
 def test_build_is_reproducible(fmu_build, tmp_path):
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(tmp_path), "--fmu-only"],
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"),
+                           "--out-dir", str(tmp_path), "--fmu-only", "--only", "inrun"],
                           capture_output=True, text=True, env=build_env(), cwd=tmp_path, check=False)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "skijump_inrun.fmu").read_bytes() == fmu_build["fmu"].read_bytes()
@@ -101,3 +102,40 @@ def test_fmu_runs_on_its_bundled_core(fmu, tmp_path):
     assert len(out["files"]) == 1 and "/resources/skijump_fmu/" in out["files"][0], out
     assert not out["files"][0].startswith(str(ROOT))
     assert out["distance"] > 0.0
+
+
+def test_the_fmu_documents_itself(fmu):
+    """documentation/index.html with every variable and its unit, the licenses, and the reference run."""
+    from skijump_fmu.interface import ENUMERATIONS, VARIABLES
+
+    with zipfile.ZipFile(fmu) as z:
+        names = set(z.namelist())
+        index = z.read("documentation/index.html").decode()
+        license_text = z.read("documentation/licenses/LICENSE.txt").decode()
+        svg = z.read("documentation/reference.svg").decode()
+    assert {"documentation/licenses/pythonfmu-LICENSE.txt", "documentation/skijump_inrun_ref.csv"} <= names
+    assert "MIT License" in license_text and license_text == (ROOT / "LICENSE").read_text()
+    for v in VARIABLES:
+        assert f"<code>{v.name}</code>" in index, v.name
+    for enum in ENUMERATIONS.values():
+        assert all(f"<code>{value}</code> {item}:" in index for item, value, _ in enum.items), enum.name
+    assert "10.1123/jab.21.3.247" in index and 'src="reference.svg"' in index
+    assert svg.startswith("<svg") and svg.count("<polyline") == 5
+
+
+def test_the_reference_result_is_what_the_fmu_computes(fmu):
+    """The CSV inside the FMU is the default experiment's result: fmpy on the FMU reproduces it."""
+    import io
+
+    import numpy as np
+    from fmpy import simulate_fmu
+
+    with zipfile.ZipFile(fmu) as z:
+        reference = np.genfromtxt(io.BytesIO(z.read("documentation/skijump_inrun_ref.csv")), delimiter=",",
+                                  names=True)
+    assert len(reference) == 601 and reference["time"][-1] == 12.0
+    result = simulate_fmu(fmu, stop_time=12.0, output_interval=1e-3, output=list(reference.dtype.names[1:]))[::20]
+    assert np.array_equal(result["time"], reference["time"])
+    for name in reference.dtype.names[1:]:
+        np.testing.assert_allclose(result[name], reference[name], rtol=0, atol=1e-9, err_msg=name)
+    assert reference["outcome"][-1] == 1  # took off

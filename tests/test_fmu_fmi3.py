@@ -1,6 +1,6 @@
 """The FMI 3.0 Co-Simulation FMU (``skijump_inrun_fmi3.fmu``, pythonfmu3) against the FMI 2.0 FMU.
 
-Built by ``build_fmi3.py`` from the same variable table and the same adapter logic (``fmu_src/inrun_slave.py``);
+Built by ``build_fmu.py --only fmi3`` from the same variable table and adapter logic (``fmu_src/inrun_slave.py``);
 docs/fmi3.md. Proven here: validate_fmu is clean; fmpy simulates it; every output equals the FMI 2 FMU's to
 1e-12 (K120 HRS, a driven run with inputs, a run with wind, every outcome, a later start time); FMU states
 restore exactly and garbage is refused; invalid parameters and out-of-range inputs give the FMI 2 FMU's
@@ -41,7 +41,8 @@ def fmu3(tmp_path_factory) -> str:
     if not HAVE_PYTHONFMU3:
         pytest.skip("pythonfmu3 is not installed")
     out = tmp_path_factory.mktemp("dist3")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmi3.py"), "--out-dir", str(out)], capture_output=True,
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"),
+                           "--only", "fmi3", "--out-dir", str(out)], capture_output=True,
                           text=True, env=build_env(), cwd=out, check=False)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "validate_fmu: no problems" in proc.stdout, proc.stdout + proc.stderr
@@ -212,7 +213,7 @@ def test_validate_fmu_reports_nothing_and_the_xml_is_the_table(fmu3, md3, model_
 
 @needs_pythonfmu3
 def test_the_fmi3_build_is_reproducible(fmu3, tmp_path):
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmi3.py"), "--out-dir", str(tmp_path)],
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--only", "fmi3", "--out-dir", str(tmp_path)],
                           capture_output=True, text=True, env=build_env(), cwd=tmp_path, check=False)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "skijump_inrun_fmi3.fmu").read_bytes() == open(fmu3, "rb").read()

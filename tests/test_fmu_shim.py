@@ -195,7 +195,8 @@ print(json.dumps({"exit": status, "step": step, "errors": slave.errors()}))
 
 
 def test_without_a_c_compiler_the_build_falls_back_with_a_warning(tmp_path, fmu):
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(tmp_path), "--fmu-only"],
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"),
+                           "--out-dir", str(tmp_path), "--fmu-only", "--only", "inrun"],
                           capture_output=True, text=True, env={**build_env(), "CC": "/nonexistent/cc"}, cwd=tmp_path,
                           check=False)
     assert proc.returncode == 0, proc.stderr

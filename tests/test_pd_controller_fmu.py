@@ -1,16 +1,15 @@
 """The native C controller FMU ``pd_controller.fmu`` (fmu_src/pd_controller/): build, binary, FMI behaviour and
 coupling with the in-run FMU.
 
-The FMU is built once per session by ``fmu_src/pd_controller/build.py`` into a pytest temporary directory (the
+The FMU is built once per session by :mod:`harness.build.controller` into a pytest temporary directory (the
 tests are skipped only if there is no C compiler); the coupled run builds the in-run FMU with
-``build_fmu.py --fmu-only`` into another. Nothing is written into the working tree.
+``build_fmu.py --fmu-only --only inrun`` into another. Nothing is written into the working tree.
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
-import importlib.util
 import math
 import shutil
 import struct
@@ -23,6 +22,8 @@ import numpy as np
 import pytest
 from conftest import K120_HRS, ROOT, Slave, build_env
 
+from harness.build import controller as controller_build
+
 JOINTS = ("ankle", "knee", "hip")
 H = 1e-3  # s, communication step
 FMI_ERROR, FMI_DISCARD = 3, 2
@@ -30,15 +31,7 @@ FMI_ERROR, FMI_DISCARD = 3, 2
 PARAMS = {"kp": 7.5, "ki": 3.25, "kd": 0.75, "ankle_target": 48.0, "knee_bias": -12.5}
 
 
-def _load_build_module():
-    spec = importlib.util.spec_from_file_location("pd_controller_build",
-                                                  ROOT / "fmu_src" / "pd_controller" / "build.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-pdc = _load_build_module()
+pdc = controller_build
 TABLE = {v.name: v for v in pdc.VARIABLES}
 VR = {v.name: i for i, v in enumerate(pdc.VARIABLES)}
 INPUTS = [v.name for v in pdc.VARIABLES if v.causality == "input"]
@@ -97,7 +90,8 @@ def make_pd(pd_md, pd_unzipped):
 @pytest.fixture(scope="session")
 def inrun_fmu(tmp_path_factory) -> Path:
     out = tmp_path_factory.mktemp("inrun_dist")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(out), "--fmu-only"],
+    proc = subprocess.run([sys.executable, str(ROOT / "build_fmu.py"),
+                           "--out-dir", str(out), "--fmu-only", "--only", "inrun"],
                           capture_output=True, text=True, env=build_env(), cwd=out, check=False)
     if proc.returncode != 0:
         pytest.fail(f"build_fmu.py --fmu-only failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")

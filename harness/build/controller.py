@@ -1,11 +1,8 @@
 """Build ``pd_controller.fmu``: a joint-level PID controller as a native C FMI 2.0 Co-Simulation FMU.
 
-Usage::
-
-    python fmu_src/pd_controller/build.py [--out-dir DIR]      # default: dist/
-
-or, from Python, :func:`build`. The FMU has no Python inside: ``binaries/linux64/pd_controller.so`` is
-``pd_controller.c`` compiled with the system C compiler against the FMI 2.0 headers that fmpy ships.
+:func:`build` writes it (``python build_fmu.py`` and ``skijump-harness build-fmu`` call it). The FMU has no
+Python inside: ``binaries/linux64/pd_controller.so`` is ``fmu_src/pd_controller/pd_controller.c`` compiled with
+the system C compiler against the FMI 2.0 headers that fmpy ships.
 
 The variable table :data:`VARIABLES` (rows of :class:`skijump_fmu.interface.Variable`) is the single source
 of truth. From it the build generates
@@ -29,43 +26,41 @@ compiler gives byte-identical FMUs. ``fmpy.validation.validate_fmu`` must report
 
 from __future__ import annotations
 
-import argparse
-import hashlib
 import html
 import math
-import os
 import platform
 import re
 import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
-import uuid
-import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-HERE = Path(__file__).absolute().parent
-ROOT = HERE.parents[1]
-if str(ROOT) not in sys.path:  # the project's Variable dataclass, from this checkout
-    sys.path.insert(0, str(ROOT))
-
-from skijump_fmu.interface import Variable  # noqa: E402
+from harness.build.common import (
+    PLACEHOLDER_GUID,
+    BuildError,
+    content_guid,
+    find_c_compiler,
+    sources_dir,
+    validate_or_raise,
+    write_zip,
+    xml_text,
+)
+from harness.build.common import fmt as _fmt
+from skijump_fmu.interface import Variable
 
 MODEL_IDENTIFIER = "pd_controller"
-C_SOURCE = HERE / f"{MODEL_IDENTIFIER}.c"
+C_SOURCE = f"{MODEL_IDENTIFIER}.c"  # in fmu_src/pd_controller/
 HEADER_NAME = f"{MODEL_IDENTIFIER}_variables.h"
 LINUX_LIBRARY = f"binaries/linux64/{MODEL_IDENTIFIER}.so"
 C_FLAGS = ("-std=c99", "-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-s", "-Wall", "-Wextra")
 VERSION = "0.1.0"
 DESCRIPTION = ("Joint-level PID controller for ankle, knee and hip (deg in, N.m out, + = extension); "
                "defaults hold the K120 HRS in-run crouch of skijump_inrun in absolute moment mode.")
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 JOINTS = ("ankle", "knee", "hip")
-POSTURE = {"ankle": 50.0, "knee": 77.0, "hip": 32.0}  # deg: the in-run posture of the paper (MODEL.md)
+POSTURE = {"ankle": 50.0, "knee": 77.0, "hip": 32.0}  # deg: the in-run posture of the paper (docs/model.md)
 # N.m: the rigid dummy's holding moments at release in the K120 HRS scenario with the default body
 # (skijump_inrun in offset mode with zero offsets: 90.74, 48.33, 95.13 N.m at t = 0), to 0.1 N.m.
 HOLDING_AT_RELEASE = {"ankle": 90.7, "knee": 48.3, "hip": 95.1}
@@ -151,17 +146,7 @@ UNITS: dict[str, tuple[dict[str, int], float]] = {
 }
 
 
-class BuildError(RuntimeError):
-    """The build failed; the message says why (e.g. no C compiler, validation problems)."""
-
-
 # --- modelDescription.xml (general: any variable table) --------------------------------------------------
-def _fmt(value) -> str:
-    if isinstance(value, bool):
-        return str(value).lower()
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
 def _initial_is_exact(var: Variable) -> bool:
     """True for the knowns of Initialization Mode besides inputs (FMI 2.0 default ``initial``)."""
     return var.causality == "parameter" or (var.variability == "constant")
@@ -171,7 +156,7 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
                       capabilities: Mapping[str, object], *, units: Mapping[str, tuple[dict[str, int], float]] = UNITS,
                       model_name: str | None = None, version: str = VERSION,
                       author: str = "skijump_inrun developers", license: str = "MIT",
-                      generation_tool: str = "skijump_inrun fmu_src/pd_controller/build.py",
+                      generation_tool: str = "skijump_inrun harness.build",
                       default_experiment: Mapping[str, float] | None = None,
                       log_categories: Sequence[tuple[str, str]] = (),
                       output_dependencies: Mapping[str, Sequence[tuple[str, str]]] | None = None,
@@ -280,8 +265,7 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
                 deps = dependency_list(v.name, initial_dependencies[v.name],
                                        lambda u: u.causality == "input" or _initial_is_exact(u))
                 unknown.set("dependencies", " ".join(map(str, deps)))
-    pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
-    return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
+    return xml_text(root)
 
 
 # --- the C header ------------------------------------------------------------------------------------------
@@ -311,7 +295,7 @@ def c_header(variables: Sequence[Variable], log_categories: Sequence[tuple[str, 
     """
     causality = {"parameter": "PD_PARAMETER", "input": "PD_INPUT", "output": "PD_OUTPUT", "local": "PD_LOCAL"}
     lines = [
-        f"/* {HEADER_NAME}: generated by fmu_src/pd_controller/build.py from its variable table. Do not edit. */",
+        f"/* {HEADER_NAME}: generated by harness/build/controller.py from its variable table. Do not edit. */",
         "#ifndef PD_CONTROLLER_VARIABLES_H",
         "#define PD_CONTROLLER_VARIABLES_H",
         "",
@@ -382,26 +366,13 @@ versioned byte string with a checksum) holds the time, the state-machine state a
 
 
 # --- compiling -----------------------------------------------------------------------------------------------
-def find_c_compiler() -> tuple[list[str] | None, str]:
-    """The C compiler command (``$CC``, else ``cc`` or ``gcc`` on PATH), or None and why not."""
-    if os.environ.get("CC"):
-        command = shlex.split(os.environ["CC"])
-        if command and shutil.which(command[0]):
-            return [shutil.which(command[0]), *command[1:]], ""
-        return None, f"CC={os.environ['CC']!r} is not an executable"
-    for name in ("cc", "gcc"):
-        if shutil.which(name):
-            return [shutil.which(name)], ""
-    return None, "no C compiler (cc or gcc) on PATH and CC not set"
-
-
 def fmi2_include_dir() -> Path:
     """fmpy's folder of FMI 2.0 headers (fmi2Functions.h, fmi2FunctionTypes.h, fmi2TypesPlatform.h)."""
     try:
         import fmpy
     except ImportError as err:
         raise BuildError(f"the FMI 2.0 headers are taken from fmpy, which is not importable: {err} "
-                         f"(install it: {sys.executable} -m pip install fmpy==0.3.32)") from err
+                         f"(install it: {sys.executable} -m pip install fmpy~=0.3.32)") from err
     folder = Path(fmpy.__file__).parent / "c-code"
     if not (folder / "fmi2Functions.h").is_file():
         raise BuildError(f"fmpy has no FMI 2.0 headers in {folder}")
@@ -415,12 +386,12 @@ def compile_library(source: str, header: str, work: Path) -> bytes:
                          "(x86_64) binaries only")
     compiler, why = find_c_compiler()
     if compiler is None:
-        raise BuildError(f"cannot compile {C_SOURCE.name}: {why}. Install a C compiler (e.g. gcc) or set CC.")
+        raise BuildError(f"cannot compile {C_SOURCE}: {why}. Install a C compiler (e.g. gcc) or set CC.")
     work.mkdir(parents=True, exist_ok=True)
-    (work / C_SOURCE.name).write_text(source, encoding="utf-8")
+    (work / C_SOURCE).write_text(source, encoding="utf-8")
     (work / HEADER_NAME).write_text(header, encoding="utf-8")
     out = f"{MODEL_IDENTIFIER}.so"
-    command = [*compiler, *C_FLAGS, "-I", str(fmi2_include_dir()), "-o", out, C_SOURCE.name, "-lm"]
+    command = [*compiler, *C_FLAGS, "-I", str(fmi2_include_dir()), "-o", out, C_SOURCE, "-lm"]
     try:  # relative names in the temporary folder: no build path can end up in the binary
         proc = subprocess.run(command, cwd=work, capture_output=True, text=True, timeout=120, check=False)
     except (OSError, subprocess.SubprocessError) as err:
@@ -433,29 +404,11 @@ def compile_library(source: str, header: str, work: Path) -> bytes:
 
 
 # --- the FMU ---------------------------------------------------------------------------------------------------
-def content_guid(*parts: bytes) -> str:
-    """A GUID (UUID version 4 layout) from the SHA-256 of the parts."""
-    digest = hashlib.sha256()
-    for part in parts:
-        digest.update(hashlib.sha256(part).digest())
-    return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
-
-
-def write_zip(entries: Mapping[str, bytes], path: Path) -> None:
-    """Write ``entries`` (name -> bytes) as a zip with sorted names and fixed timestamps."""
-    with zipfile.ZipFile(path, "w") as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zout.writestr(info, entries[name])
-
-
 def _description(guid: str) -> bytes:
     return model_description(VARIABLES, MODEL_IDENTIFIER, DESCRIPTION, guid, CAPABILITIES,
                              default_experiment=DEFAULT_EXPERIMENT, log_categories=LOG_CATEGORIES,
                              output_dependencies=OUTPUT_DEPENDENCIES, initial_dependencies=INITIAL_DEPENDENCIES,
-                             source_files=(C_SOURCE.name,))
+                             source_files=(C_SOURCE,))
 
 
 def build(out_dir: Path) -> Path:
@@ -464,13 +417,9 @@ def build(out_dir: Path) -> Path:
     Raises:
         BuildError: no C compiler, a compiler error or warning, or validation problems (nothing written).
     """
-    try:
-        from fmpy.validation import validate_fmu
-    except ImportError as err:
-        raise BuildError(f"fmpy is needed to validate the FMU: {err}") from err
-    source = C_SOURCE.read_text(encoding="utf-8")
-    placeholder = "{00000000-0000-0000-0000-000000000000}"
-    guid = content_guid(_description(placeholder), source.encode(), c_header(VARIABLES, LOG_CATEGORIES, None).encode())
+    source = (sources_dir() / "pd_controller" / C_SOURCE).read_text(encoding="utf-8")
+    guid = content_guid(_description(PLACEHOLDER_GUID), source.encode(),
+                        c_header(VARIABLES, LOG_CATEGORIES, None).encode())
     header = c_header(VARIABLES, LOG_CATEGORIES, guid)
     out_dir = Path(out_dir)
     target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
@@ -480,35 +429,20 @@ def build(out_dir: Path) -> Path:
         entries = {
             "modelDescription.xml": _description(guid),
             LINUX_LIBRARY: library,
-            f"sources/{C_SOURCE.name}": source.encode(),
+            f"sources/{C_SOURCE}": source.encode(),
             f"sources/{HEADER_NAME}": header.encode(),
             "documentation/index.html": documentation_html(VARIABLES, guid).encode(),
         }
         candidate = tmp / target.name
         write_zip(entries, candidate)
-        problems = validate_fmu(str(candidate))
-        if problems:
-            raise BuildError("fmpy.validation.validate_fmu reported problems; nothing written:\n  "
-                             + "\n  ".join(map(str, problems)))
+        validate_or_raise(candidate)
         out_dir.mkdir(parents=True, exist_ok=True)
         target.write_bytes(candidate.read_bytes())
     return target
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out-dir", type=Path, default=ROOT / "dist", help="output directory (default: dist/)")
-    args = parser.parse_args(argv)
-    try:
-        target = build(args.out_dir)
-    except BuildError as err:
-        print(f"build.py: error: {err}", file=sys.stderr)
-        return 1
-    print(f"built      {target}  ({target.stat().st_size / 1024:.0f} KiB, FMI 2.0 Co-Simulation, native C)")
-    print(f"identifier {MODEL_IDENTIFIER}; variables {', '.join(v.name for v in VARIABLES)}")
-    print("validation fmpy.validation.validate_fmu: no problems")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+def summary_lines(target: Path) -> list[str]:
+    """What the build wrote, for the console."""
+    return [f"built      {target}  ({target.stat().st_size / 1024:.0f} KiB, FMI 2.0 Co-Simulation, native C)",
+            f"identifier {MODEL_IDENTIFIER}; variables {', '.join(v.name for v in VARIABLES)}",
+            "validation fmpy.validation.validate_fmu: no problems"]

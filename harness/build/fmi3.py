@@ -1,11 +1,7 @@
-"""Build ``dist/skijump_inrun_fmi3.fmu``, the FMI 3.0 Co-Simulation twin of ``skijump_inrun.fmu``.
+"""Build ``skijump_inrun_fmi3.fmu``, the FMI 3.0 Co-Simulation twin of ``skijump_inrun.fmu`` (docs/fmi3.md).
 
-Usage::
-
-    python build_fmi3.py [--out-dir DIR]
-
-or, from another build script, :func:`build_fmi3` (raises) / :func:`build_or_explain` (prints; used by
-``build_fmu.py``). See ``docs/fmi3.md``.
+:func:`build_fmi3` raises; :func:`build_or_explain` prints and returns an exit status (used by
+``python build_fmu.py`` and ``skijump-harness build-fmu``).
 
 Steps:
 
@@ -29,34 +25,36 @@ the FMI 2.0 build does not depend on this one.
 
 from __future__ import annotations
 
-import argparse
-import hashlib
 import importlib
 import importlib.metadata
-import re
 import sys
 import tempfile
-import uuid
 import zipfile
 from pathlib import Path
-from xml.dom import minidom
 from xml.etree import ElementTree as ET
 
-ROOT = Path(__file__).absolute().parent
-MODEL_IDENTIFIER = "skijump_inrun"  # the same model identifier as the FMI 2.0 FMU
+from harness.build.common import (
+    AUTHOR,
+    LICENSE,
+    core_package_dir,
+    fmt,
+    project_version,
+    sources_dir,
+    unit_definitions,
+    write_fmu,
+    zip_entries,
+)
+from harness.build.inrun import MODEL_IDENTIFIER, START_TIME, STEP_SIZE, STOP_TIME  # the FMI 2.0 twin's
+
 FMU_NAME = f"{MODEL_IDENTIFIER}_fmi3.fmu"
-SLAVE_SCRIPT = ROOT / "fmu_src" / f"{MODEL_IDENTIFIER}_fmi3.py"
-PROJECT_FILES = (ROOT / "skijump_fmu", ROOT / "fmu_src" / "bundle.py", ROOT / "fmu_src" / "inrun_slave.py")
 PYTHONFMU3_REQUIREMENT = "pythonfmu3~=0.3.4"
 TESTED_VERSIONS = ("0.3.4",)
-START_TIME, STOP_TIME, STEP_SIZE = 0.0, 12.0, 0.001
 CAPABILITIES = {"needsExecutionTool": "true", "canBeInstantiatedOnlyOncePerProcess": "false",
                 "canGetAndSetFMUState": "true", "canSerializeFMUState": "true",
                 "canHandleVariableCommunicationStepSize": "true"}
 # Child order of <fmiModelDescription> in fmi3ModelDescription.xsd.
 XSD_ORDER = ("ModelExchange", "CoSimulation", "ScheduledExecution", "UnitDefinitions", "TypeDefinitions",
              "LogCategories", "DefaultExperiment", "ModelVariables", "ModelStructure", "Annotations")
-ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 #: The independent variable FMI 3 requires (value reference: the row after the table's last).
 TIME_DESCRIPTION = "Simulation time on the host's clock (the independent variable)."
 #: The table's descriptions of the two hidden Booleans speak of the FMI 2 shim; in this FMU:
@@ -100,18 +98,6 @@ def pythonfmu3_version() -> str:
         return "?"
 
 
-def project_version() -> str:
-    text = (ROOT / "pyproject.toml").read_text(encoding="utf-8")
-    match = re.search(r'^version\s*=\s*"([^"]+)"', text, re.MULTILINE)
-    return match.group(1) if match else "0.0.0"
-
-
-def fmt(value) -> str:
-    if isinstance(value, bool):
-        return str(value).lower()
-    return repr(float(value)) if isinstance(value, float) else str(value)
-
-
 # --- modelDescription.xml ------------------------------------------------------------------------------
 def fmi3_tag(var) -> str:
     """The element of a table row in FMI 3: Float64, Int32, Enumeration (accessed as Int64) or Boolean."""
@@ -141,23 +127,14 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str) -> 
         raise Fmi3BuildError("the last variable of the FMU is not the independent variable time")
 
     attrib = {"fmiVersion": "3.0", "modelName": MODEL_IDENTIFIER, "instantiationToken": "",
-              "description": root.get("description") or "", "author": "skijump_inrun developers",
-              "version": version, "license": "MIT",
-              "generationTool": f"{root.get('generationTool')} + skijump_inrun build_fmi3.py",
+              "description": root.get("description") or "", "author": AUTHOR,
+              "version": version, "license": LICENSE,
+              "generationTool": f"{root.get('generationTool')} + skijump_inrun harness.build",
               "variableNamingConvention": "flat"}
     new = ET.Element("fmiModelDescription", attrib)
     ET.SubElement(new, "CoSimulation", {"modelIdentifier": MODEL_IDENTIFIER, **CAPABILITIES})
 
-    used_units = sorted({v.unit for v in variables if v.kind == "Real"} | {"s"})
-    units = ET.SubElement(new, "UnitDefinitions")
-    for name in used_units:
-        if name not in UNITS:
-            raise Fmi3BuildError(f"unit {name!r} has no entry in skijump_fmu.interface.UNITS")
-        exponents, factor = UNITS[name]
-        base = ET.SubElement(ET.SubElement(units, "Unit", {"name": name}), "BaseUnit",
-                             {k: str(e) for k, e in exponents.items()})
-        if factor != 1.0:
-            base.set("factor", repr(factor))
+    unit_definitions(new, {v.unit for v in variables if v.kind == "Real"} | {"s"}, UNITS)
     used_types = list(dict.fromkeys(v.declared_type for v in variables if v.declared_type))
     types = ET.SubElement(new, "TypeDefinitions")
     for name in used_types:
@@ -206,35 +183,6 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str) -> 
     return new
 
 
-def xml_text(root: ET.Element) -> bytes:
-    pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
-    return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
-
-
-def rewrite_zip(built: Path, out: Path, root: ET.Element) -> str:
-    """Write ``out`` from ``built`` with the new model description, reproducibly, without ``sources/``.
-    Returns the instantiationToken (derived from the content)."""
-    with zipfile.ZipFile(built) as zin:
-        entries = {name: zin.read(name) for name in zin.namelist()
-                   if name != "modelDescription.xml" and not name.endswith("/") and "__pycache__" not in name
-                   and not name.startswith("sources/")}
-    root.set("instantiationToken", "{00000000-0000-0000-0000-000000000000}")
-    digest = hashlib.sha256(xml_text(root))
-    for name in sorted(entries):
-        digest.update(name.encode())
-        digest.update(hashlib.sha256(entries[name]).digest())
-    token = "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
-    root.set("instantiationToken", token)
-    entries["modelDescription.xml"] = xml_text(root)
-    with zipfile.ZipFile(out, "w") as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zout.writestr(info, entries[name])
-    return token
-
-
 # --- build ------------------------------------------------------------------------------------------------
 def build_fmi3(out_dir: Path) -> dict:
     """Build, post-process and validate ``out_dir/skijump_inrun_fmi3.fmu``; return a summary dict.
@@ -248,8 +196,7 @@ def build_fmi3(out_dir: Path) -> dict:
         validation = importlib.import_module("fmpy.validation")
     except ImportError as err:
         raise Fmi3Unavailable(f"fmpy (which validates the FMU) is not importable: {err}") from err
-    if str(ROOT) not in sys.path:
-        sys.path.insert(0, str(ROOT))
+    from harness.build.documentation import documentation_entries
     from skijump_fmu.interface import VARIABLES
 
     out_dir = Path(out_dir)
@@ -258,15 +205,20 @@ def build_fmi3(out_dir: Path) -> dict:
     with tempfile.TemporaryDirectory(prefix="skijump_build_fmi3_") as tmp:
         tmp = Path(tmp)
         try:
-            built = builder.FmuBuilder.build_FMU(SLAVE_SCRIPT, dest=tmp / "raw", project_files=list(PROJECT_FILES),
-                                                 **{k: v == "true" for k, v in CAPABILITIES.items()})
+            src = sources_dir()
+            built = builder.FmuBuilder.build_FMU(
+                src / f"{MODEL_IDENTIFIER}_fmi3.py", dest=tmp / "raw",
+                project_files=[core_package_dir(), src / "bundle.py", src / "inrun_slave.py"],
+                **{k: v == "true" for k, v in CAPABILITIES.items()})
         except Exception as err:  # pythonfmu3 imports and instantiates the slave: report whatever it raised
             raise Fmi3BuildError(f"pythonfmu3 {pythonfmu3_version()} failed to build the FMU: "
                                  f"{type(err).__name__}: {err}") from err
         with zipfile.ZipFile(built) as zin:
             root = postprocess_model_description(zin.read("modelDescription.xml"), VARIABLES, project_version())
         candidate = tmp / FMU_NAME
-        token = rewrite_zip(Path(built), candidate, root)
+        # without sources/: pythonfmu3's C++ wrapper, not a compilable source FMU
+        entries = {**zip_entries(Path(built), skip_prefixes=("sources/",)), **documentation_entries()}
+        token = write_fmu(entries, root, candidate, token_attribute="instantiationToken")
         problems = validation.validate_fmu(str(candidate))
         if problems:
             raise Fmi3BuildError(f"fmpy.validation.validate_fmu reported problems in {FMU_NAME}; nothing written:\n  "
@@ -288,21 +240,10 @@ def build_or_explain(out_dir: Path) -> int:
         print(f"fmi3       not built: {err}", file=sys.stderr)
         return 0
     except Fmi3BuildError as err:
-        print(f"build_fmi3.py: error: {err}", file=sys.stderr)
+        print(f"build: error (FMI 3.0): {err}", file=sys.stderr)
         return 1
     untested = "" if summary["pythonfmu3"] in TESTED_VERSIONS else f" (untested; tested: {', '.join(TESTED_VERSIONS)})"
     print(f"fmi3       {summary['fmu']}  ({summary['size'] / 1024:.0f} KiB, FMI 3.0 Co-Simulation, pythonfmu3 "
           f"{summary['pythonfmu3']}{untested}; {', '.join(summary['platforms'])}; token {summary['token']}; "
           "validate_fmu: no problems)")
     return 0
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--out-dir", type=Path, default=ROOT / "dist", help="output directory (default: dist/)")
-    args = parser.parse_args(argv)
-    return build_or_explain(args.out_dir)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

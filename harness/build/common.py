@@ -1,0 +1,161 @@
+"""What every FMU build shares: sources, versions, XML text, units, reproducible zips, the C compiler.
+
+Standard library only (plus the project's own tables, imported where used), so that a build can say what
+is missing before anything else is imported.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import importlib.metadata
+import os
+import re
+import shlex
+import shutil
+import sys
+import uuid
+import zipfile
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from xml.dom import minidom
+from xml.etree import ElementTree as ET
+
+from harness.paths import PACKAGE_PARENT, checkout_root
+
+ZIP_DATE = (1980, 1, 1, 0, 0, 0)  # fixed timestamps: building twice gives byte-identical FMUs
+PLACEHOLDER_GUID = "{00000000-0000-0000-0000-000000000000}"
+AUTHOR = "skijump_inrun developers"
+LICENSE = "MIT"
+
+
+class BuildError(RuntimeError):
+    """The build failed; the message says why (nothing was written to the output folder)."""
+
+
+def sources_dir() -> Path:
+    """The FMU sources: ``fmu_src/`` of a checkout, else the copy installed as ``harness/fmu_src``."""
+    root = checkout_root()
+    if root is not None and (root / "fmu_src").is_dir():
+        return root / "fmu_src"
+    installed = PACKAGE_PARENT / "harness" / "fmu_src"
+    if installed.is_dir():
+        return installed
+    raise BuildError(f"the FMU sources are missing (neither {PACKAGE_PARENT / 'fmu_src'} nor {installed})")
+
+
+def core_package_dir() -> Path:
+    """The model core package ``skijump_fmu`` that the Python FMUs bundle into ``resources/``."""
+    import skijump_fmu
+
+    return Path(skijump_fmu.__file__).resolve().parent
+
+
+def require(module: str, pip_name: str, purpose: str):
+    """Import ``module`` or raise :class:`BuildError` naming the package to install."""
+    try:
+        return importlib.import_module(module)
+    except ImportError as err:
+        raise BuildError(
+            f"the build needs the Python package '{pip_name}' ({purpose}), which is not importable "
+            f"from {sys.executable}: {err}.\n  Install it with:  {sys.executable} -m pip install '{pip_name}'"
+        ) from err
+
+
+def project_version() -> str:
+    """This project's version: the checkout's ``pyproject.toml`` if there is one, else the installed metadata."""
+    root = checkout_root()
+    if root is not None:
+        match = re.search(r'^version\s*=\s*"([^"]+)"', (root / "pyproject.toml").read_text(encoding="utf-8"),
+                          re.MULTILINE)
+        if match:
+            return match.group(1)
+    try:
+        return importlib.metadata.version("skijump_inrun")
+    except importlib.metadata.PackageNotFoundError:
+        return "0.0.0"
+
+
+def fmt(value) -> str:
+    """An attribute value as FMI writes it: booleans lower case, floats round-tripping."""
+    if isinstance(value, bool):
+        return str(value).lower()
+    return repr(float(value)) if isinstance(value, float) else str(value)
+
+
+def xml_text(root: ET.Element) -> bytes:
+    """Indented UTF-8 XML without blank lines."""
+    pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
+    return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
+
+
+def unit_definitions(tag_parent: ET.Element, used: Iterable[str], units: Mapping[str, tuple[dict, float]]) -> None:
+    """Append ``<UnitDefinitions>`` for the ``used`` unit names (FMI 2 and 3 spell them alike)."""
+    element = ET.SubElement(tag_parent, "UnitDefinitions")
+    for name in sorted(set(used)):
+        if name not in units:
+            raise BuildError(f"unit {name!r} has no entry in the unit table")
+        exponents, factor = units[name]
+        base = ET.SubElement(ET.SubElement(element, "Unit", {"name": name}), "BaseUnit",
+                             {k: str(e) for k, e in exponents.items()})
+        if factor != 1.0:
+            base.set("factor", repr(factor))
+
+
+def content_guid(*parts: bytes) -> str:
+    """A GUID (UUID version 4 layout) from the SHA-256 of the parts."""
+    digest = hashlib.sha256()
+    for part in parts:
+        digest.update(hashlib.sha256(part).digest())
+    return "{" + str(uuid.UUID(bytes=digest.digest()[:16], version=4)) + "}"
+
+
+def zip_entries(built: Path, skip_prefixes: tuple[str, ...] = ()) -> dict[str, bytes]:
+    """The files of an FMU built by pythonfmu, without its model description, folders and caches."""
+    with zipfile.ZipFile(built) as zin:
+        return {name: zin.read(name) for name in zin.namelist()
+                if name != "modelDescription.xml" and not name.endswith("/") and "__pycache__" not in name
+                and not name.startswith(skip_prefixes)}
+
+
+def write_zip(entries: Mapping[str, bytes], path: Path) -> None:
+    """Write ``entries`` (name -> bytes) as a zip with sorted names and fixed timestamps."""
+    with zipfile.ZipFile(path, "w") as zout:
+        for name in sorted(entries):
+            info = zipfile.ZipInfo(name, date_time=ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zout.writestr(info, entries[name])
+
+
+def write_fmu(entries: Mapping[str, bytes], root: ET.Element, out: Path, token_attribute: str = "guid") -> str:
+    """Write the FMU ``out`` from its files and model description, with a GUID (FMI 2) or instantiation
+    token (FMI 3, ``token_attribute="instantiationToken"``) derived from the content. Returns it."""
+    root.set(token_attribute, PLACEHOLDER_GUID)
+    token = content_guid(xml_text(root), *(name.encode() + hashlib.sha256(entries[name]).digest()
+                                            for name in sorted(entries)))
+    root.set(token_attribute, token)
+    write_zip({**entries, "modelDescription.xml": xml_text(root)}, out)
+    return token
+
+
+def validate_or_raise(candidate: Path) -> None:
+    """``fmpy.validation.validate_fmu`` must find no problem."""
+    validation = require("fmpy.validation", "fmpy~=0.3.32", "validates the FMU")
+    problems = validation.validate_fmu(str(candidate))
+    if problems:
+        raise BuildError(f"fmpy.validation.validate_fmu reported problems in {candidate.name}; nothing written:\n  "
+                         + "\n  ".join(map(str, problems)))
+
+
+def find_c_compiler() -> tuple[list[str] | None, str]:
+    """The C compiler command (``$CC``, else ``cc`` or ``gcc`` on PATH), or None and why not."""
+    if os.environ.get("CC"):
+        command = shlex.split(os.environ["CC"])
+        if command and shutil.which(command[0]):
+            return [shutil.which(command[0]), *command[1:]], ""
+        return None, f"CC={os.environ['CC']!r} is not an executable"
+    for name in ("cc", "gcc"):
+        if shutil.which(name):
+            return [shutil.which(name)], ""
+    return None, "no C compiler (cc or gcc) on PATH and CC not set"

@@ -1,0 +1,322 @@
+"""Build ``skijump_inrun.fmu``, the FMI 2.0 Co-Simulation FMU, its Integers variant and its cross-check files.
+
+Steps:
+
+1. pythonfmu builds the FMU from ``fmu_src/skijump_inrun.py``, bundling the core package
+   ``skijump_fmu`` into ``resources/``.
+2. linux64 only: the C status shim ``fmu_src/shim/fmi2_status_shim.c`` is compiled with the system
+   C compiler (``$CC``, else ``cc``/``gcc``) and becomes ``binaries/linux64/skijump_inrun.so``;
+   pythonfmu's library moves next to it as ``skijump_inrun_pythonfmu.so``. The shim forwards every
+   fmi2* function and makes fmi2ExitInitializationMode return fmi2Error for invalid parameters
+   (pythonfmu 0.7.0 returns fmi2OK there); in a non-Python host it loads and starts a Python runtime
+   first (see the README); it refuses FMU states that it did not hand out. Without a working C
+   compiler the FMU keeps pythonfmu's plain binary, with a warning. win64 always keeps pythonfmu's
+   binary.
+3. ``modelDescription.xml`` is post-processed from the variable table
+   (:data:`skijump_fmu.interface.VARIABLES`): ``<UnitDefinitions>``, a unit on every Real, min/max,
+   ``<InitialUnknowns>``, model-level metadata, element order per the FMI 2.0 XSD.
+4. The zip is rewritten reproducibly (sorted entries, fixed timestamps, a GUID derived from the
+   content; the shim is compiled without debug information and stripped), so building twice from
+   the same sources with the same compiler gives byte-identical FMUs.
+5. ``fmpy.validation.validate_fmu`` must report no problem, otherwise the build fails and nothing
+   is written to the output directory.
+6. Unless ``--fmu-only``: the default experiment (0..12 s, 1 ms) is simulated with fmpy and written
+   as ``skijump_inrun_ref.csv``, ``skijump_inrun_in.csv`` and ``skijump_inrun_ref.opt`` in the FMI
+   cross-check format.
+"""
+
+from __future__ import annotations
+
+import platform
+import shlex
+import subprocess
+import sys
+import tempfile
+import zipfile
+from pathlib import Path
+from xml.etree import ElementTree as ET
+
+from harness.build.common import (
+    AUTHOR,
+    LICENSE,
+    BuildError,
+    core_package_dir,
+    find_c_compiler,
+    fmt,
+    project_version,
+    require,
+    sources_dir,
+    unit_definitions,
+    validate_or_raise,
+    write_fmu,
+    zip_entries,
+)
+
+MODEL_IDENTIFIER = "skijump_inrun"
+#: The same FMU with its enumerations declared as plain Integers, for importers without FMI 2.0 Enumeration
+#: support (libcosim 0.0.6 ignores Enumeration variables, so moment_mode could not be set there).
+INTEGERS_VARIANT = f"{MODEL_IDENTIFIER}_integers.fmu"
+SHIM_SOURCE = "shim/fmi2_status_shim.c"  # in the sources folder
+LINUX_LIBRARY = f"binaries/linux64/{MODEL_IDENTIFIER}.so"  # the shim, or pythonfmu's library without it
+PYTHONFMU_LIBRARY_NAME = f"{MODEL_IDENTIFIER}_pythonfmu.so"  # pythonfmu's library, next to the shim
+SHIM_FLAGS = ("-O2", "-fPIC", "-shared", "-fvisibility=hidden", "-s", "-Wall")
+FAILED_VARIABLE = "initialization_failed"  # the Boolean the shim reads after fmi2ExitInitializationMode
+STATE_REJECTED_VARIABLE = "state_rejected"  # ... and after fmi2SetFMUstate / fmi2DeSerializeFMUstate
+# Modules the shim imports when it starts the Python runtime itself (a non-Python host): missing ones are
+# reported by fmi2Instantiate. Module names that are also their pip names.
+REQUIRED_MODULES = ("numpy",)
+
+START_TIME, STOP_TIME, STEP_SIZE = 0.0, 12.0, 0.001
+# The _ref.csv keeps every REF_DECIMATION-th row of the 1 ms run, and these outputs, so that it stays
+# under the cross-check rules' 1 MB.
+REF_DECIMATION = 20
+REF_OUTPUTS = (
+    "distance", "x_toe", "y_toe", "speed", "x_com", "y_com", "foot_angle", "ankle_angle", "knee_angle",
+    "hip_angle", "normal_force", "friction_force", "drag_force", "lift_force", "cop_from_toe",
+    "angular_momentum", "ankle_moment", "knee_moment", "hip_moment", "mechanical_energy",
+    "dissipated_energy", "phase", "takeoff_speed",
+)
+
+# Child order of <fmiModelDescription> in fmi2ModelDescription.xsd.
+XSD_ORDER = ("ModelExchange", "CoSimulation", "UnitDefinitions", "TypeDefinitions", "LogCategories",
+             "DefaultExperiment", "VendorAnnotations", "ModelVariables", "ModelStructure")
+
+
+# --- modelDescription.xml ------------------------------------------------------------------------
+def postprocess_model_description(xml_bytes: bytes, variables, version: str, enumerations: bool = True) -> ET.Element:
+    """Return the post-processed ``<fmiModelDescription>`` element (GUID still to be set).
+
+    ``enumerations`` False declares enumerated Integers as plain Integers (no ``<TypeDefinitions>``), for
+    importers without FMI 2.0 Enumeration support (libcosim 0.0.6 ignores such variables altogether).
+    """
+    root = ET.fromstring(xml_bytes)
+    root.set("description", root.get("description") or "")
+    root.set("version", version)
+    root.set("license", LICENSE)
+    root.set("author", AUTHOR)
+    root.set("generationTool", f"{root.get('generationTool')} + skijump_inrun harness.build")
+    root.attrib.pop("generationDateAndTime", None)  # reproducible builds
+
+    model_variables = root.find("ModelVariables")
+    scalars = model_variables.findall("ScalarVariable")
+    if [s.get("name") for s in scalars] != [v.name for v in variables]:
+        raise BuildError("the FMU's variables are not the variable table's, in the table's order")
+    from skijump_fmu.interface import ENUMERATIONS, UNITS
+
+    used_units, used_types = [], []
+    for index, (scalar, var) in enumerate(zip(scalars, variables, strict=True), start=1):
+        if scalar.get("valueReference") != str(index - 1):
+            raise BuildError(f"{var.name}: valueReference {scalar.get('valueReference')} != {index - 1}")
+        scalar.set("description", var.description)
+        typed = scalar[0]
+        if typed.tag != var.kind:
+            raise BuildError(f"{var.name}: type {typed.tag} in the FMU, {var.kind} in the table")
+        if var.kind == "Real":
+            if var.unit not in UNITS:
+                raise BuildError(f"{var.name}: unit {var.unit!r} has no entry in skijump_fmu.interface.UNITS")
+            typed.set("unit", var.unit)
+            if var.unit not in used_units:
+                used_units.append(var.unit)
+        if var.kind in ("Real", "Integer"):
+            if var.min is not None:
+                typed.set("min", fmt(var.min))
+            if var.max is not None:
+                typed.set("max", fmt(var.max))
+        if var.start is not None and "start" in typed.attrib:
+            typed.set("start", fmt(var.start) if var.kind != "Boolean" else str(bool(var.start)).lower())
+        if var.declared_type and enumerations:  # <Enumeration declaredType=...>, accessed as an Integer
+            typed.tag = "Enumeration"
+            typed.set("declaredType", var.declared_type)
+            if var.declared_type not in used_types:
+                used_types.append(var.declared_type)
+
+    old = root.find("UnitDefinitions")
+    if old is not None:
+        root.remove(old)
+    unit_definitions(root, used_units, UNITS)
+    if used_types:
+        type_definitions = ET.Element("TypeDefinitions")
+        for name in used_types:
+            enum = ENUMERATIONS[name]
+            simple = ET.SubElement(type_definitions, "SimpleType", {"name": name, "description": enum.description})
+            items = ET.SubElement(simple, "Enumeration")
+            for item, value, description in enum.items:
+                ET.SubElement(items, "Item", {"name": item, "value": str(value), "description": description})
+        root.append(type_definitions)
+
+    experiment = root.find("DefaultExperiment")
+    if experiment is None:
+        experiment = ET.SubElement(root, "DefaultExperiment")
+    experiment.attrib.clear()
+    experiment.attrib.update(startTime=fmt(START_TIME), stopTime=fmt(STOP_TIME), stepSize=fmt(STEP_SIZE))
+
+    structure = root.find("ModelStructure")
+    for child in list(structure):
+        structure.remove(child)
+    outputs = ET.SubElement(structure, "Outputs")
+    initial_unknowns = ET.SubElement(structure, "InitialUnknowns")
+    for index, var in enumerate(variables, start=1):
+        if var.causality == "output":
+            ET.SubElement(outputs, "Unknown", {"index": str(index)})
+        if var.causality in ("output", "calculatedParameter"):  # all have initial="calculated"
+            ET.SubElement(initial_unknowns, "Unknown", {"index": str(index)})
+
+    children = list(root)
+    unknown = [c.tag for c in children if c.tag not in XSD_ORDER]
+    if unknown:
+        raise BuildError(f"unexpected elements in modelDescription.xml: {unknown}")
+    for child in children:
+        root.remove(child)
+    for child in sorted(children, key=lambda c: XSD_ORDER.index(c.tag)):
+        root.append(child)
+    return root
+
+
+# --- linux64 status shim ---------------------------------------------------------------------------
+def compile_shim(work: Path, failed_vr: int, state_rejected_vr: int) -> tuple[bytes | None, str]:
+    """Compile the status shim; return its bytes (None if impossible) and a description or the reason."""
+    if not sys.platform.startswith("linux") or platform.machine() not in ("x86_64", "amd64"):
+        return None, f"the build host is {sys.platform}/{platform.machine()}, not linux/x86_64"
+    compiler, why = find_c_compiler()
+    if compiler is None:
+        return None, why
+    out = work / "shim.so"
+    command = [*compiler, *SHIM_FLAGS, f'-DREAL_LIBRARY="{PYTHONFMU_LIBRARY_NAME}"', f"-DFAILED_VR={failed_vr}u",
+               f"-DSTATE_REJECTED_VR={state_rejected_vr}u", f'-DREQUIRED_MODULES="{" ".join(REQUIRED_MODULES)}"',
+               "-o", str(out), Path(SHIM_SOURCE).name, "-ldl"]
+    try:  # run in the source's folder with a relative source name: no build path ends up in the binary
+        proc = subprocess.run(command, cwd=sources_dir() / Path(SHIM_SOURCE).parent, capture_output=True, text=True,
+                              timeout=120, check=False)
+    except (OSError, subprocess.SubprocessError) as err:
+        return None, f"{shlex.join(compiler)} failed to run: {err}"
+    if proc.returncode != 0 or not out.is_file():
+        return None, f"{shlex.join(command)} failed ({proc.returncode}):\n{proc.stderr.strip()}"
+    return out.read_bytes(), f"fmu_src/{SHIM_SOURCE} compiled with {Path(compiler[0]).name}"
+
+
+# --- cross-check artefacts -------------------------------------------------------------------------
+def write_cross_check(fmu: Path, out_dir: Path) -> dict[str, Path]:
+    """Simulate the default experiment with fmpy and write the FMI cross-check files."""
+    import numpy as np
+    from fmpy import simulate_fmu
+    from fmpy.util import write_csv
+
+    from skijump_fmu.interface import INPUT_NAMES
+
+    stem = out_dir / MODEL_IDENTIFIER
+    paths = {"in": Path(f"{stem}_in.csv"), "ref": Path(f"{stem}_ref.csv"), "opt": Path(f"{stem}_ref.opt")}
+    inputs = np.array([(START_TIME,) + (0.0,) * len(INPUT_NAMES), (STOP_TIME,) + (0.0,) * len(INPUT_NAMES)],
+                      dtype=[("time", float)] + [(n, float) for n in INPUT_NAMES])
+    result = simulate_fmu(str(fmu), start_time=START_TIME, stop_time=STOP_TIME, output_interval=STEP_SIZE,
+                          input=inputs, output=list(REF_OUTPUTS))
+    write_csv(paths["in"], inputs)
+    write_csv(paths["ref"], result[::REF_DECIMATION], columns=list(REF_OUTPUTS))
+    paths["opt"].write_text(f"StartTime, {START_TIME!r}\nStopTime, {STOP_TIME!r}\nStepSize, {STEP_SIZE!r}\n"
+                            "RelTol, 1e-06\n", encoding="utf-8")
+    return paths
+
+
+# --- main --------------------------------------------------------------------------------------------
+def _pythonfmu_build(tmp: Path) -> Path:
+    """pythonfmu's raw FMU: the FMI 2 face, with the core, the bundle loader and the shared adapter logic."""
+    pythonfmu_builder = require("pythonfmu.builder", "pythonfmu==0.7.0", "builds the FMU")
+    src = sources_dir()
+    return Path(pythonfmu_builder.FmuBuilder.build_FMU(
+        src / f"{MODEL_IDENTIFIER}.py", dest=tmp / "raw",
+        project_files=[core_package_dir(), src / "bundle.py", src / "inrun_slave.py"],
+        canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
+    ))
+
+
+def _linux_binaries(tmp: Path, pythonfmu_library: bytes, variables) -> tuple[dict[str, bytes], bool, str]:
+    """The linux64 entries that replace pythonfmu's (the shim in front of its library), if the shim compiles."""
+    names = [v.name for v in variables]
+    shim, note = compile_shim(tmp, names.index(FAILED_VARIABLE), names.index(STATE_REJECTED_VARIABLE))
+    if shim is None:
+        print(f"build: warning: the linux64 status shim was not built ({note}). The FMU keeps pythonfmu's plain "
+              "binary: for invalid parameters fmi2ExitInitializationMode returns fmi2OK (with the error logged) "
+              "instead of fmi2Error, and every fmi2DoStep is refused.", file=sys.stderr)
+        return {}, False, note
+    return {LINUX_LIBRARY: shim, f"binaries/linux64/{PYTHONFMU_LIBRARY_NAME}": pythonfmu_library}, True, note
+
+
+def build(out_dir: Path, reference: bool = True) -> dict:
+    """Build, post-process and validate the FMU and its Integers variant into ``out_dir``; return a summary."""
+    from harness.build.documentation import documentation_entries
+    from skijump_fmu.interface import VARIABLES
+
+    require("numpy", "numpy", "the model core")
+    out_dir = Path(out_dir)
+    target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
+    with tempfile.TemporaryDirectory(prefix="skijump_build_") as tmp:
+        tmp = Path(tmp)
+        built = _pythonfmu_build(tmp)
+        with zipfile.ZipFile(built) as zin:
+            raw_description = zin.read("modelDescription.xml")
+            pythonfmu_library = zin.read(LINUX_LIBRARY)
+        binaries, shim, shim_note = _linux_binaries(tmp, pythonfmu_library, VARIABLES)
+        entries = {**zip_entries(built), **binaries, **documentation_entries()}
+        candidate, plain = tmp / target.name, tmp / INTEGERS_VARIANT
+        guid = write_fmu(entries, postprocess_model_description(raw_description, VARIABLES, project_version()),
+                         candidate)
+        write_fmu(entries, postprocess_model_description(raw_description, VARIABLES, project_version(),
+                                                         enumerations=False), plain)
+        for fmu in (candidate, plain):
+            validate_or_raise(fmu)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(candidate.read_bytes())
+        (out_dir / INTEGERS_VARIANT).write_bytes(plain.read_bytes())
+
+    with zipfile.ZipFile(target) as z:
+        names = z.namelist()
+    return {
+        "fmu": target,
+        "guid": guid,
+        "size": target.stat().st_size,
+        "platforms": sorted({n.split("/")[1] for n in names if n.startswith("binaries/") and n.count("/") >= 2}),
+        "shim": shim,
+        "shim_note": shim_note,
+        "variables": VARIABLES,
+        "artefacts": write_cross_check(target, out_dir) if reference else {},
+    }
+
+
+def print_summary(summary: dict) -> None:
+    from collections import Counter
+
+    counts = Counter(v.causality for v in summary["variables"])
+    kinds = Counter(v.kind for v in summary["variables"])
+    units = sorted({v.unit for v in summary["variables"] if v.kind == "Real"})
+    print(f"built      {summary['fmu']}  ({summary['size'] / 1024:.0f} KiB, FMI 2.0 Co-Simulation)")
+    print(f"identifier {MODEL_IDENTIFIER}   guid {summary['guid']}")
+    print(f"variant    {summary['fmu'].parent / INTEGERS_VARIANT}  (enumerations as plain Integers, for libcosim)")
+    print(f"platforms  {', '.join(summary['platforms'])}  (needs a host Python with numpy)")
+    if summary["shim"]:
+        print(f"linux64    status shim ({summary['shim_note']}) -> pythonfmu's {PYTHONFMU_LIBRARY_NAME}; "
+              "invalid parameters: fmi2ExitInitializationMode = fmi2Error")
+    else:
+        print(f"linux64    WARNING: pythonfmu's plain binary, no status shim ({summary['shim_note'].splitlines()[0]}); "
+              "invalid parameters: fmi2ExitInitializationMode = fmi2OK, steps refused")
+    print("win64      pythonfmu's binary: invalid parameters give fmi2OK from fmi2ExitInitializationMode, "
+          "steps refused")
+    print("variables  " + ", ".join(f"{n} {c}" for c, n in counts.items()) + "  ("
+          + ", ".join(f"{n} {k}" for k, n in kinds.items()) + ")")
+    for causality in ("parameter", "calculatedParameter", "input", "output", "local"):
+        names = [v.name for v in summary["variables"] if v.causality == causality]
+        print(f"  {causality + ':':21s}" + _wrap(names, 23))
+    print(f"units      {' '.join(units)}")
+    print(f"experiment {START_TIME:g} .. {STOP_TIME:g} s, step {STEP_SIZE:g} s")
+    print("validation fmpy.validation.validate_fmu: no problems")
+    for kind, path in summary["artefacts"].items():
+        print(f"cross-check {kind:4s} {path}")
+
+
+def _wrap(names: list[str], indent: int, width: int = 110) -> str:
+    lines, line = [], ""
+    for name in names:
+        if line and len(line) + len(name) + 1 > width - indent:
+            lines.append(line)
+            line = ""
+        line = f"{line} {name}" if line else name
+    lines.append(line)
+    return ("\n" + " " * indent).join(lines)

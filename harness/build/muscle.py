@@ -1,0 +1,63 @@
+"""Build ``muscle_torque.fmu``: the joint-level Hill-type muscle torque generators as an FMI 2.0
+Co-Simulation FMU (docs/coupling.md).
+
+pythonfmu builds it from ``fmu_src/muscle_torque.py`` with the model core ``skijump_fmu`` (its ``muscle``
+subpackage) bundled into ``resources/`` and loaded there by path under a private name. ``modelDescription.xml``
+is then post-processed from the variable table (:data:`skijump_fmu.muscle.interface.VARIABLES`) like the in-run
+FMU's (units, ranges, ``<InitialUnknowns>``, XSD order, reproducible zip), and ``fmpy.validation.validate_fmu``
+must report no problem before anything is written.
+"""
+
+from __future__ import annotations
+
+import tempfile
+import zipfile
+from pathlib import Path
+
+from harness.build.common import (
+    core_package_dir,
+    project_version,
+    require,
+    sources_dir,
+    validate_or_raise,
+    write_fmu,
+    zip_entries,
+)
+from harness.build.inrun import postprocess_model_description
+
+MODEL_IDENTIFIER = "muscle_torque"
+
+
+def build(out_dir: Path) -> Path:
+    """Build, post-process and validate ``out_dir/muscle_torque.fmu``; return its path."""
+    from skijump_fmu.muscle.interface import VARIABLES
+
+    require("numpy", "numpy", "the muscle model")
+    pythonfmu_builder = require("pythonfmu.builder", "pythonfmu==0.7.0", "builds the FMU")
+    out_dir = Path(out_dir)
+    target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
+    with tempfile.TemporaryDirectory(prefix="muscle_build_") as tmp:
+        tmp = Path(tmp)
+        src = sources_dir()
+        built = Path(pythonfmu_builder.FmuBuilder.build_FMU(
+            src / f"{MODEL_IDENTIFIER}.py", dest=tmp / "raw", project_files=[core_package_dir(), src / "bundle.py"],
+            canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
+        ))
+        with zipfile.ZipFile(built) as zin:
+            root = postprocess_model_description(zin.read("modelDescription.xml"), VARIABLES, project_version())
+        candidate = tmp / target.name
+        write_fmu(zip_entries(built), root, candidate)
+        validate_or_raise(candidate)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        target.write_bytes(candidate.read_bytes())
+    return target
+
+
+def summary_lines(target: Path) -> list[str]:
+    """What the build wrote, for the console."""
+    from skijump_fmu.muscle.interface import INPUT_NAMES, OUTPUT_NAMES, PARAMETERS
+
+    return [f"built      {target}  ({target.stat().st_size / 1024:.0f} KiB, FMI 2.0 Co-Simulation, muscle model)",
+            f"identifier {MODEL_IDENTIFIER}; {len(PARAMETERS)} parameters, inputs {', '.join(INPUT_NAMES)}",
+            f"outputs    {', '.join(OUTPUT_NAMES)}",
+            "validation fmpy.validation.validate_fmu: no problems"]
