@@ -24,46 +24,20 @@ from __future__ import annotations
 import math
 import os
 import threading
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from harness.fmu import WARNING, FmuError, FmuInstance, extracted, variable_of
+from harness.paths import FmuNotFoundError, find_fmu  # noqa: F401  (re-exported: part of this API)
 from skijump_fmu.interface import BY_NAME, Variable
 
-FMU_ENV = "SKIJUMP_FMU"
 BACKEND_ENV = "SKIJUMP_HARNESS_BACKEND"
-FMU_NAME = "skijump_inrun.fmu"
 _DTYPES = {"Real": np.float64, "Integer": np.int32, "Boolean": np.bool_}  # as fmpy records them
 
 
 class SimulationError(RuntimeError):
     """A simulation failed (invalid parameter, FMU error, ...). The message carries the FMU's log."""
-
-
-class FmuNotFoundError(FileNotFoundError):
-    """No FMU to drive."""
-
-
-def find_fmu(path: str | os.PathLike | None = None) -> Path:
-    """Locate the FMU: ``path``, else ``$SKIJUMP_FMU``, else ``./dist/``, else ``<repo>/dist/``."""
-    candidates = []
-    if path:
-        candidates.append(Path(path))
-    elif os.environ.get(FMU_ENV):
-        candidates.append(Path(os.environ[FMU_ENV]))
-    else:
-        candidates += [Path.cwd() / "dist" / FMU_NAME, Path(__file__).resolve().parent.parent / "dist" / FMU_NAME]
-    for c in candidates:
-        if c.is_file():
-            if not zipfile.is_zipfile(c):
-                raise FmuNotFoundError(f"{c} is not an FMU (not a zip file)")
-            return c.resolve()
-    raise FmuNotFoundError(
-        f"FMU not found (looked at {', '.join(str(c) for c in candidates)}); build it with `python build_fmu.py` "
-        f"or pass --fmu PATH / set {FMU_ENV}"
-    )
 
 
 _DIGESTS: dict[tuple[str, float, int], str] = {}

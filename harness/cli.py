@@ -11,7 +11,7 @@ import time
 from collections import Counter
 from pathlib import Path
 
-from harness import backend
+from harness import backend, build
 from harness.analysis import results_table
 from harness.fmu_exit import exit_now
 from harness.scenario import ScenarioError, load, model_value, shipped_names
@@ -282,6 +282,12 @@ def cmd_example(args) -> int:
     return 0
 
 
+def cmd_build_fmu(args) -> int:
+    from harness.build import run
+
+    return run(args)
+
+
 def _add_sweep_parsers(sub) -> None:
     """The ``sweep`` and ``plot-sweep`` commands."""
     p = _one_line_errors(sub.add_parser("sweep", help="grid or random sweep over FMU parameters/inputs on Dask"))
@@ -321,6 +327,11 @@ def _add_sweep_parsers(sub) -> None:
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="python -m harness", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="command", required=True)
+
+    p = sub.add_parser("build-fmu", help="build the FMUs (in-run FMI 2.0 and 3.0, muscle, C controller) where every "
+                       "command looks for them")
+    build.add_arguments(p)
+    p.set_defaults(func=cmd_build_fmu)
 
     p = sub.add_parser("list", help="list the shipped scenarios")
     p.set_defaults(func=cmd_list)
