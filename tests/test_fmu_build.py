@@ -9,23 +9,43 @@ import zipfile
 import pytest
 from conftest import ROOT, build_env, finished
 
+#: Every FMU the build writes (fmi3 if pythonfmu3 can build here, pd_controller if a C compiler is found).
+BUILT = ("skijump_inrun.fmu", "skijump_inrun_integers.fmu", "skijump_inrun_fmi3.fmu", "muscle_torque.fmu",
+         "pd_controller.fmu")
 
-def test_validate_fmu_reports_no_problems(fmu):
+
+def built(fmu_build, name: str) -> str:
+    path = fmu_build["dir"] / name
+    if not path.is_file():
+        pytest.skip(f"{name} was not built here (the build says why): {fmu_build['stdout'][-300:]}")
+    return str(path)
+
+
+def test_the_build_writes_every_fmu(fmu_build):
+    assert {p.name for p in fmu_build["dir"].glob("*.fmu")} >= {"skijump_inrun.fmu", "skijump_inrun_integers.fmu",
+                                                                "muscle_torque.fmu"}, fmu_build["stdout"]
+
+
+@pytest.mark.parametrize("name", BUILT)
+def test_validate_fmu_reports_no_problems(fmu_build, name):
     from fmpy.validation import validate_fmu
 
-    assert validate_fmu(fmu) == []
+    assert validate_fmu(built(fmu_build, name)) == []
 
 
-def test_fmutool_check_passes(fmu):
+@pytest.mark.parametrize("name", BUILT)
+def test_fmutool_check_passes(fmu_build, name):
     pytest.importorskip("fmu_manipulation_toolbox")
+    fmu = built(fmu_build, name)
     code = ("import sys\nfrom fmu_manipulation_toolbox.cli.fmutool import fmutool\n"
             "sys.argv = ['fmutool', '-input', sys.argv[1], '-check']\nsys.exit(fmutool())\n")
     proc = subprocess.run([sys.executable, "-c", code, fmu], capture_output=True, text=True, check=False,
                           env=build_env())
     output = proc.stdout + proc.stderr
+    version = "3" if "fmi3" in name else "2"
     assert proc.returncode == 0, output
-    assert "seems to be compliant with FMI-2.0" in output, output
-    assert "No semantic error" in output, output
+    assert f"seems to be compliant with FMI-{version}.0" in output, output
+    assert f"No semantic error against the FMI-{version} standard" in output, output
     assert "ERROR" not in output, output
 
 
