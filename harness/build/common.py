@@ -83,6 +83,14 @@ def fmt(value) -> str:
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
+def set_range(element: ET.Element, var) -> None:
+    """Write a table row's ``min`` and ``max`` (where it has them) on its type element."""
+    if var.min is not None:
+        element.set("min", fmt(var.min))
+    if var.max is not None:
+        element.set("max", fmt(var.max))
+
+
 def xml_text(root: ET.Element) -> bytes:
     """Indented UTF-8 XML without blank lines."""
     pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")

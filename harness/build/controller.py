@@ -44,6 +44,7 @@ from harness.build.common import (
     content_guid,
     find_c_compiler,
     sources_dir,
+    unit_definitions,
     validate_or_raise,
     write_zip,
     xml_text,
@@ -179,19 +180,7 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
     Raises:
         ValueError: inconsistent table (duplicate names, unknown unit, start outside [min, max], bad dependency).
     """
-    names = [v.name for v in variables]
-    index = {v.name: i + 1 for i, v in enumerate(variables)}
-    by_name = {v.name: v for v in variables}
-    if len(set(names)) != len(names):
-        raise ValueError(f"duplicate variable names in {names}")
-    for v in variables:
-        if v.kind == "Real" and v.unit not in units:
-            raise ValueError(f"{v.name}: unit {v.unit!r} is not in the unit table")
-        if v.start is not None and v.kind != "Boolean" and not v.check(v.start):
-            raise ValueError(f"{v.name}: start {v.start!r} outside its valid range {v.valid_range}")
-        if v.causality in ("parameter", "input") and v.start is None:
-            raise ValueError(f"{v.name}: a {v.causality} needs a start value")
-
+    _check_table(variables, units)
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_name or model_identifier, "guid": guid, "description": description,
         "author": author, "version": version, "license": license, "generationTool": generation_tool,
@@ -204,24 +193,38 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
         files = ET.SubElement(cosim, "SourceFiles")
         for name in source_files:
             ET.SubElement(files, "File", {"name": name})
-
-    used_units = sorted({v.unit for v in variables if v.kind == "Real"})
-    unit_definitions = ET.SubElement(root, "UnitDefinitions")
-    for name in used_units:
-        exponents, factor = units[name]
-        unit = ET.SubElement(unit_definitions, "Unit", {"name": name})
-        base = ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
-        if factor != 1.0:
-            base.set("factor", repr(factor))
-
+    unit_definitions(root, {v.unit for v in variables if v.kind == "Real"}, units)
     if log_categories:
         categories = ET.SubElement(root, "LogCategories")
         for name, text in log_categories:
             ET.SubElement(categories, "Category", {"name": name, "description": text})
     if default_experiment:
         ET.SubElement(root, "DefaultExperiment", {k: _fmt(float(v)) for k, v in default_experiment.items()})
+    root.append(_model_variables(variables))
+    root.append(_model_structure(variables, output_dependencies or {}, initial_dependencies or {}))
+    return xml_text(root)
 
-    model_variables = ET.SubElement(root, "ModelVariables")
+
+def _check_table(variables: Sequence[Variable], units) -> None:
+    names = [v.name for v in variables]
+    if len(set(names)) != len(names):
+        raise ValueError(f"duplicate variable names in {names}")
+    for v in variables:
+        if v.kind == "Real" and v.unit not in units:
+            raise ValueError(f"{v.name}: unit {v.unit!r} is not in the unit table")
+        if v.start is not None and v.kind != "Boolean" and not v.check(v.start):
+            raise ValueError(f"{v.name}: start {v.start!r} outside its valid range {v.valid_range}")
+        if v.causality in ("parameter", "input") and v.start is None:
+            raise ValueError(f"{v.name}: a {v.causality} needs a start value")
+
+
+def _typed(v: Variable, value):
+    """``value`` as the row's type (Real: float, Integer: int, Boolean: bool)."""
+    return float(value) if v.kind == "Real" else bool(value) if v.kind == "Boolean" else int(value)
+
+
+def _model_variables(variables: Sequence[Variable]) -> ET.Element:
+    model_variables = ET.Element("ModelVariables")
     for vr, v in enumerate(variables):
         scalar = ET.SubElement(model_variables, "ScalarVariable", {
             "name": v.name, "valueReference": str(vr), "description": v.description, "causality": v.causality,
@@ -230,14 +233,16 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
         typed = ET.SubElement(scalar, v.kind)
         if v.kind == "Real":
             typed.set("unit", v.unit)
-        if v.kind in ("Real", "Integer"):
-            if v.min is not None:
-                typed.set("min", _fmt(float(v.min) if v.kind == "Real" else int(v.min)))
-            if v.max is not None:
-                typed.set("max", _fmt(float(v.max) if v.kind == "Real" else int(v.max)))
-        if v.start is not None:
-            start = float(v.start) if v.kind == "Real" else bool(v.start) if v.kind == "Boolean" else int(v.start)
-            typed.set("start", _fmt(start))
+        for attribute, value in (("min", v.min), ("max", v.max), ("start", v.start)):
+            if value is not None and (attribute == "start" or v.kind in ("Real", "Integer")):
+                typed.set(attribute, _fmt(_typed(v, value)))
+    return model_variables
+
+
+def _model_structure(variables: Sequence[Variable], output_dependencies: Mapping[str, Sequence[tuple[str, str]]],
+                     initial_dependencies: Mapping[str, Sequence[str]]) -> ET.Element:
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    by_name = {v.name: v for v in variables}
 
     def dependency_list(unknown: str, knowns: Sequence[str], allowed) -> list[int]:
         for known in knowns:
@@ -245,13 +250,13 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
                 raise ValueError(f"{unknown}: {known!r} is not a known it may depend on")
         return sorted(index[k] for k in knowns)
 
-    structure = ET.SubElement(root, "ModelStructure")
+    structure = ET.Element("ModelStructure")
     outputs = [v for v in variables if v.causality == "output"]
     if outputs:
         element = ET.SubElement(structure, "Outputs")
         for v in outputs:
             unknown = ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
-            if output_dependencies is not None and v.name in output_dependencies:
+            if v.name in output_dependencies:
                 pairs = sorted(output_dependencies[v.name], key=lambda p: index.get(p[0], 0))
                 deps = dependency_list(v.name, [k for k, _ in pairs], lambda u: u.causality == "input")
                 unknown.set("dependencies", " ".join(map(str, deps)))
@@ -261,11 +266,11 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
         element = ET.SubElement(structure, "InitialUnknowns")
         for v in initial_unknowns:
             unknown = ET.SubElement(element, "Unknown", {"index": str(index[v.name])})
-            if initial_dependencies is not None and v.name in initial_dependencies:
+            if v.name in initial_dependencies:
                 deps = dependency_list(v.name, initial_dependencies[v.name],
                                        lambda u: u.causality == "input" or _initial_is_exact(u))
                 unknown.set("dependencies", " ".join(map(str, deps)))
-    return xml_text(root)
+    return structure
 
 
 # --- the C header ------------------------------------------------------------------------------------------

@@ -39,6 +39,7 @@ from harness.build.common import (
     core_package_dir,
     fmt,
     project_version,
+    set_range,
     sources_dir,
     unit_definitions,
     write_fmu,
@@ -110,9 +111,34 @@ def fmi3_tag(var) -> str:
 
 def postprocess_model_description(xml_bytes: bytes, variables, version: str) -> ET.Element:
     """The ``<fmiModelDescription>`` of the FMU, rewritten from the table (instantiationToken still to be set)."""
-    from skijump_fmu.interface import ENUMERATIONS, UNITS
+    from skijump_fmu.interface import UNITS
 
     root = ET.fromstring(xml_bytes)
+    _check_registration(root, variables)
+    attrib = {"fmiVersion": "3.0", "modelName": MODEL_IDENTIFIER, "instantiationToken": "",
+              "description": root.get("description") or "", "author": AUTHOR,
+              "version": version, "license": LICENSE,
+              "generationTool": f"{root.get('generationTool')} + skijump_inrun harness.build",
+              "variableNamingConvention": "flat"}
+    new = ET.Element("fmiModelDescription", attrib)
+    ET.SubElement(new, "CoSimulation", {"modelIdentifier": MODEL_IDENTIFIER, **CAPABILITIES})
+    unit_definitions(new, {v.unit for v in variables if v.kind == "Real"} | {"s"}, UNITS)
+    new.append(_type_definitions(variables))
+    categories = root.find("LogCategories")
+    if categories is not None:
+        new.append(categories)
+    ET.SubElement(new, "DefaultExperiment", {"startTime": fmt(START_TIME), "stopTime": fmt(STOP_TIME),
+                                             "stepSize": fmt(STEP_SIZE)})
+    new.append(_model_variables(variables))
+    new.append(_model_structure(variables))
+    tags = [child.tag for child in new]
+    if tags != sorted(tags, key=XSD_ORDER.index):
+        raise Fmi3BuildError(f"model description children out of the FMI 3 XSD order: {tags}")
+    return new
+
+
+def _check_registration(root: ET.Element, variables) -> None:
+    """pythonfmu3 registered exactly the table's variables, with their types and value references, then time."""
     if root.get("fmiVersion") != "3.0" or root.find("CoSimulation") is None:
         raise Fmi3BuildError("pythonfmu3 did not write an FMI 3.0 Co-Simulation model description")
     raw = list(root.find("ModelVariables"))
@@ -126,29 +152,21 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str) -> 
     if raw[-1].get("causality") != "independent":
         raise Fmi3BuildError("the last variable of the FMU is not the independent variable time")
 
-    attrib = {"fmiVersion": "3.0", "modelName": MODEL_IDENTIFIER, "instantiationToken": "",
-              "description": root.get("description") or "", "author": AUTHOR,
-              "version": version, "license": LICENSE,
-              "generationTool": f"{root.get('generationTool')} + skijump_inrun harness.build",
-              "variableNamingConvention": "flat"}
-    new = ET.Element("fmiModelDescription", attrib)
-    ET.SubElement(new, "CoSimulation", {"modelIdentifier": MODEL_IDENTIFIER, **CAPABILITIES})
 
-    unit_definitions(new, {v.unit for v in variables if v.kind == "Real"} | {"s"}, UNITS)
-    used_types = list(dict.fromkeys(v.declared_type for v in variables if v.declared_type))
-    types = ET.SubElement(new, "TypeDefinitions")
-    for name in used_types:
+def _type_definitions(variables) -> ET.Element:
+    from skijump_fmu.interface import ENUMERATIONS
+
+    types = ET.Element("TypeDefinitions")
+    for name in dict.fromkeys(v.declared_type for v in variables if v.declared_type):
         enum = ENUMERATIONS[name]
         element = ET.SubElement(types, "EnumerationType", {"name": name, "description": enum.description})
         for item, value, description in enum.items:
             ET.SubElement(element, "Item", {"name": item, "value": str(value), "description": description})
-    categories = root.find("LogCategories")
-    if categories is not None:
-        new.append(categories)
-    ET.SubElement(new, "DefaultExperiment", {"startTime": fmt(START_TIME), "stopTime": fmt(STOP_TIME),
-                                             "stepSize": fmt(STEP_SIZE)})
+    return types
 
-    model_variables = ET.SubElement(new, "ModelVariables")
+
+def _model_variables(variables) -> ET.Element:
+    model_variables = ET.Element("ModelVariables")
     for index, var in enumerate(variables):
         tag = fmi3_tag(var)
         element = ET.SubElement(model_variables, tag, {
@@ -160,27 +178,24 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str) -> 
         if tag == "Float64":
             element.set("unit", var.unit)
         if tag in ("Float64", "Int32", "Enumeration"):
-            if var.min is not None:
-                element.set("min", fmt(var.min))
-            if var.max is not None:
-                element.set("max", fmt(var.max))
+            set_range(element, var)
         if var.causality in ("parameter", "input"):
             element.set("start", fmt(var.start))
     ET.SubElement(model_variables, "Float64", {
         "name": "time", "valueReference": str(len(variables)), "description": TIME_DESCRIPTION,
         "causality": "independent", "variability": "continuous", "unit": "s"})
+    return model_variables
 
-    structure = ET.SubElement(new, "ModelStructure")
+
+def _model_structure(variables) -> ET.Element:
+    structure = ET.Element("ModelStructure")
     for index, var in enumerate(variables):
         if var.causality == "output":
             ET.SubElement(structure, "Output", {"valueReference": str(index)})
     for index, var in enumerate(variables):
         if var.causality in ("output", "calculatedParameter"):  # all have initial="calculated"
             ET.SubElement(structure, "InitialUnknown", {"valueReference": str(index)})
-    tags = [child.tag for child in new]
-    if tags != sorted(tags, key=XSD_ORDER.index):
-        raise Fmi3BuildError(f"model description children out of the FMI 3 XSD order: {tags}")
-    return new
+    return structure
 
 
 # --- build ------------------------------------------------------------------------------------------------

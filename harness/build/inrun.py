@@ -45,6 +45,7 @@ from harness.build.common import (
     fmt,
     project_version,
     require,
+    set_range,
     sources_dir,
     unit_definitions,
     validate_or_raise,
@@ -89,6 +90,8 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str, enu
     ``enumerations`` False declares enumerated Integers as plain Integers (no ``<TypeDefinitions>``), for
     importers without FMI 2.0 Enumeration support (libcosim 0.0.6 ignores such variables altogether).
     """
+    from skijump_fmu.interface import UNITS
+
     root = ET.fromstring(xml_bytes)
     root.set("description", root.get("description") or "")
     root.set("version", version)
@@ -97,60 +100,61 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str, enu
     root.set("generationTool", f"{root.get('generationTool')} + skijump_inrun harness.build")
     root.attrib.pop("generationDateAndTime", None)  # reproducible builds
 
-    model_variables = root.find("ModelVariables")
-    scalars = model_variables.findall("ScalarVariable")
+    scalars = root.find("ModelVariables").findall("ScalarVariable")
     if [s.get("name") for s in scalars] != [v.name for v in variables]:
         raise BuildError("the FMU's variables are not the variable table's, in the table's order")
-    from skijump_fmu.interface import ENUMERATIONS, UNITS
-
-    used_units, used_types = [], []
-    for index, (scalar, var) in enumerate(zip(scalars, variables, strict=True), start=1):
-        if scalar.get("valueReference") != str(index - 1):
-            raise BuildError(f"{var.name}: valueReference {scalar.get('valueReference')} != {index - 1}")
-        scalar.set("description", var.description)
-        typed = scalar[0]
-        if typed.tag != var.kind:
-            raise BuildError(f"{var.name}: type {typed.tag} in the FMU, {var.kind} in the table")
-        if var.kind == "Real":
-            if var.unit not in UNITS:
-                raise BuildError(f"{var.name}: unit {var.unit!r} has no entry in skijump_fmu.interface.UNITS")
-            typed.set("unit", var.unit)
-            if var.unit not in used_units:
-                used_units.append(var.unit)
-        if var.kind in ("Real", "Integer"):
-            if var.min is not None:
-                typed.set("min", fmt(var.min))
-            if var.max is not None:
-                typed.set("max", fmt(var.max))
-        if var.start is not None and "start" in typed.attrib:
-            typed.set("start", fmt(var.start) if var.kind != "Boolean" else str(bool(var.start)).lower())
-        if var.declared_type and enumerations:  # <Enumeration declaredType=...>, accessed as an Integer
-            typed.tag = "Enumeration"
-            typed.set("declaredType", var.declared_type)
-            if var.declared_type not in used_types:
-                used_types.append(var.declared_type)
+    for index, (scalar, var) in enumerate(zip(scalars, variables, strict=True)):
+        _annotate_scalar(scalar, var, index, enumerations)
 
     old = root.find("UnitDefinitions")
     if old is not None:
         root.remove(old)
-    unit_definitions(root, used_units, UNITS)
-    if used_types:
-        type_definitions = ET.Element("TypeDefinitions")
-        for name in used_types:
-            enum = ENUMERATIONS[name]
-            simple = ET.SubElement(type_definitions, "SimpleType", {"name": name, "description": enum.description})
-            items = ET.SubElement(simple, "Enumeration")
-            for item, value, description in enum.items:
-                ET.SubElement(items, "Item", {"name": item, "value": str(value), "description": description})
-        root.append(type_definitions)
-
+    unit_definitions(root, {v.unit for v in variables if v.kind == "Real"}, UNITS)
+    used_types = list(dict.fromkeys(v.declared_type for v in variables if v.declared_type))
+    if used_types and enumerations:
+        root.append(_type_definitions(used_types))
     experiment = root.find("DefaultExperiment")
     if experiment is None:
         experiment = ET.SubElement(root, "DefaultExperiment")
     experiment.attrib.clear()
     experiment.attrib.update(startTime=fmt(START_TIME), stopTime=fmt(STOP_TIME), stepSize=fmt(STEP_SIZE))
+    _model_structure(root.find("ModelStructure"), variables)
+    return _in_xsd_order(root)
 
-    structure = root.find("ModelStructure")
+
+def _annotate_scalar(scalar: ET.Element, var, index: int, enumerations: bool) -> None:
+    """Check one ``<ScalarVariable>`` against its table row and write the row's description, unit, range, start."""
+    if scalar.get("valueReference") != str(index):
+        raise BuildError(f"{var.name}: valueReference {scalar.get('valueReference')} != {index}")
+    scalar.set("description", var.description)
+    typed = scalar[0]
+    if typed.tag != var.kind:
+        raise BuildError(f"{var.name}: type {typed.tag} in the FMU, {var.kind} in the table")
+    if var.kind == "Real":
+        typed.set("unit", var.unit)
+    if var.kind in ("Real", "Integer"):
+        set_range(typed, var)
+    if var.start is not None and "start" in typed.attrib:
+        typed.set("start", fmt(bool(var.start) if var.kind == "Boolean" else var.start))
+    if var.declared_type and enumerations:  # <Enumeration declaredType=...>, accessed as an Integer
+        typed.tag = "Enumeration"
+        typed.set("declaredType", var.declared_type)
+
+
+def _type_definitions(used_types) -> ET.Element:
+    from skijump_fmu.interface import ENUMERATIONS
+
+    element = ET.Element("TypeDefinitions")
+    for name in used_types:
+        enum = ENUMERATIONS[name]
+        simple = ET.SubElement(element, "SimpleType", {"name": name, "description": enum.description})
+        items = ET.SubElement(simple, "Enumeration")
+        for item, value, description in enum.items:
+            ET.SubElement(items, "Item", {"name": item, "value": str(value), "description": description})
+    return element
+
+
+def _model_structure(structure: ET.Element, variables) -> None:
     for child in list(structure):
         structure.remove(child)
     outputs = ET.SubElement(structure, "Outputs")
@@ -161,6 +165,8 @@ def postprocess_model_description(xml_bytes: bytes, variables, version: str, enu
         if var.causality in ("output", "calculatedParameter"):  # all have initial="calculated"
             ET.SubElement(initial_unknowns, "Unknown", {"index": str(index)})
 
+
+def _in_xsd_order(root: ET.Element) -> ET.Element:
     children = list(root)
     unknown = [c.tag for c in children if c.tag not in XSD_ORDER]
     if unknown:
