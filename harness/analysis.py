@@ -294,6 +294,28 @@ def fmt(x, unit: str = "") -> str:
     return f"{x:.3f}"
 
 
+def _paper_cells(value, paper_value, unit: str) -> list[str]:
+    """The paper's value and our deviation from it, as two table cells (empty where the paper gives none)."""
+    if paper_value is None:
+        return ["", ""]
+    deviation = ""
+    if isinstance(value, float) and math.isfinite(value) and paper_value:
+        deviation = f"{100 * (value - paper_value) / abs(paper_value):+.1f}%"
+    return [fmt(paper_value, unit), deviation]
+
+
+def _aligned(rows: list[list[str]]) -> str:
+    """Rows as text columns: the first two left-aligned, the others right-aligned, a rule under the header."""
+    widths = [max(len(r[i]) for r in rows) for i in range(len(rows[0]))]
+    lines = []
+    for n, r in enumerate(rows):
+        cells = zip(r, widths, strict=True)
+        lines.append("  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(cells)))
+        if n == 0:
+            lines.append("  ".join("-" * w for w in widths))
+    return "\n".join(lines)
+
+
 def results_table(columns, keys=None) -> str:
     """A plain-text table side by side: quantity | unit | (harness | paper | deviation) per run.
 
@@ -315,17 +337,6 @@ def results_table(columns, keys=None) -> str:
             v = summary.get(k, math.nan)
             row.append(fmt(v, unit))
             if any(paper):
-                pv = paper.get(k)
-                dev = ""
-                if pv is not None and isinstance(v, float) and math.isfinite(v) and pv:
-                    dev = f"{100 * (v - pv) / abs(pv):+.1f}%"
-                row += [fmt(pv, unit) if pv is not None else "", dev]
+                row += _paper_cells(v, paper.get(k), unit)
         rows.append(row)
-    widths = [max(len(r[i]) for r in rows) for i in range(len(header))]
-    lines = []
-    for n, r in enumerate(rows):
-        cells = zip(r, widths, strict=True)
-        lines.append("  ".join(c.ljust(w) if i < 2 else c.rjust(w) for i, (c, w) in enumerate(cells)))
-        if n == 0:
-            lines.append("  ".join("-" * w for w in widths))
-    return "\n".join(lines)
+    return _aligned(rows)

@@ -84,6 +84,25 @@ def _check_step(out: dict, first: dict, state: dict, still_air: bool) -> list[st
     return problems
 
 
+def _step(inst, rng, t: float, first: dict, state: dict, still_air: bool, problems: list[str]) -> tuple[int, float]:
+    """One doStep, mostly valid, sometimes with a bad step size or time; returns its status and the new time (s)."""
+    h = float(rng.choice([1e-3, 0.01, 0.1, 0.5, 2.0])) if rng.random() < 0.9 else float(
+        rng.choice([math.nan, math.inf, 0.0, -0.1, 1e9]))
+    start = t if rng.random() < 0.95 else t + float(rng.choice([1.0, -0.5, math.nan]))
+    began = time.monotonic()
+    status = inst.do_step(start, h)
+    if time.monotonic() - began > 60.0:
+        problems.append(f"doStep({start!r}, {h!r}) took {time.monotonic() - began:.0f} s")
+    if status == FATAL:
+        problems.append(f"fmi2Fatal from doStep({start!r}, {h!r})")
+    elif status == OK:
+        if not (math.isfinite(h) and h > 0.0 and start == t):
+            problems.append(f"doStep({start!r}, {h!r}) at t = {t!r} returned OK")
+        t = start + h
+        problems += _check_step(inst.get(), first, state, still_air)
+    return status, t
+
+
 def _case(fmu_path: str, seed: int, ops: int) -> dict:
     """One fuzz case (in the child): its statuses, outcome and the violations found."""
     from harness.fmu import FmuInstance
@@ -133,22 +152,10 @@ def _case(fmu_path: str, seed: int, ops: int) -> dict:
                 statuses[status] += 1
                 first, t, still_air, state = inst.get(), 0.0, True, {}
                 continue
-            h = float(rng.choice([1e-3, 0.01, 0.1, 0.5, 2.0])) if rng.random() < 0.9 else float(
-                rng.choice([math.nan, math.inf, 0.0, -0.1, 1e9]))
-            start = t if rng.random() < 0.95 else t + float(rng.choice([1.0, -0.5, math.nan]))
-            began = time.monotonic()
-            status = inst.do_step(start, h)
-            if time.monotonic() - began > 60.0:
-                problems.append(f"doStep({start!r}, {h!r}) took {time.monotonic() - began:.0f} s")
+            status, t = _step(inst, rng, t, first, state, still_air, problems)
             statuses[status] += 1
             if status == FATAL:
-                problems.append(f"fmi2Fatal from doStep({start!r}, {h!r})")
                 break
-            if status == OK:
-                if not (math.isfinite(h) and h > 0.0 and start == t):
-                    problems.append(f"doStep({start!r}, {h!r}) at t = {t!r} returned OK")
-                t = start + h
-                problems += _check_step(inst.get(), first, state, still_air)
         outcome = inst.get(["outcome"])["outcome"]
     return {"statuses": dict(statuses), "outcome": outcome, "problems": problems, "params": params}
 
