@@ -145,9 +145,10 @@ def shipped_names() -> list[str]:
 
 
 def resolve(name_or_path: str | Path) -> Path:
-    """A shipped scenario's name, or a path to a TOML file."""
+    """A shipped scenario's name, or a path to a TOML file (a folder of the same name, e.g. the results of
+    ``run k120-hrs --out k120-hrs``, does not hide the shipped scenario)."""
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():
         if not p.is_file():
             raise ScenarioError("scenario", f"file not found: {p}")
         return p

@@ -108,3 +108,12 @@ def test_cli_validate_reports_the_key_and_fails(tmp_path, fmu, capsys):
     assert main(["validate", str(bad), "--fmu", fmu]) == 2
     err = capsys.readouterr().err
     assert "parameters.c_f: value 0.9 out of range; valid range [0, 0.5]" in err
+
+
+def test_a_folder_named_like_a_shipped_scenario_does_not_hide_it(tmp_path, monkeypatch):
+    """`run k120-lrs` from a folder holding the results of `run k120-hrs --out k120-hrs`: k120-lrs's base
+    k120-hrs is still the shipped scenario."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "k120-hrs").mkdir()
+    assert load("k120-lrs").parameters == load(str(shipped_dir() / "k120-lrs.toml")).parameters
+    assert load("k120-hrs").name == "k120-hrs"
