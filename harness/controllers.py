@@ -1,4 +1,4 @@
-"""Python controllers for the co-simulation master (:mod:`harness.coupling`), and their protocol.
+"""Python controllers for the co-simulation master (:mod:`harness.cosim`), and their protocol.
 
 The protocol (documented in ``docs/coupling.md``)
 ------------------------------------------------
@@ -19,7 +19,8 @@ Shipped controllers
 * :class:`ZeroController` - all moment offsets 0 (offset mode): the rigid dummy, exactly.
 * :class:`PDController` - absolute mode: joint moment = feed-forward + Kp (theta_ref - theta) - Kd dtheta/dt.
 * :class:`HumanLimitedController` - absolute mode: tracks the rigid-dummy demand (plus a PD posture
-  correction), with the rate of moment change and the peak moment capped at MODEL.md section 9 capacities.
+  correction), with the rate of moment change and the peak moment capped at the human capacities
+  (docs/model.md#human-capacities).
 * :class:`RigidDemand` - the rigid dummy's joint moments as a function of distance travelled (the feed-forward).
 """
 
@@ -100,7 +101,7 @@ class PDController(Controller):
     a :class:`RigidDemand` (by distance), a dict of constant moments, or ``"initial"``: constant, the moments
     that hold the posture at rest at release (taken from ``demand_at_rest`` or, if None, 0).
 
-    Positive moment = extension = increasing interior angle (MODEL.md section 2), so the signs above restore.
+    Positive moment = extension = increasing interior angle (docs/model.md#conventions), so the signs above restore.
     """
 
     parameters = {"moment_mode": 1}
@@ -138,11 +139,11 @@ class HumanLimitedController(PDController):
     ``M_k = clip(clip(wanted_k, M_{k-1} - R h, M_{k-1} + R h), -M_max, M_max)``
 
     with ``h = t_k - t_{k-1}``, ``R`` the rate cap (N.m/s) and ``M_max`` the peak moment (N.m), by default the
-    bilateral MODEL.md section 9 capacities :data:`HUMAN_RATE_CAP` and :data:`HUMAN_PEAK_MOMENT` (flexion is
-    capped at the same magnitude). So every step's ``|M_k - M_{k-1}| / h <= R`` holds exactly, and the master's
-    zero-order hold applies exactly these moments. The first moment is the demand at the start (static
-    equilibrium), clipped to the peak. ``anticipation`` (s) evaluates the demand ``speed * anticipation``
-    metres ahead: an athlete who knows where the curve starts.
+    bilateral human capacities (docs/model.md#human-capacities) :data:`HUMAN_RATE_CAP` and
+    :data:`HUMAN_PEAK_MOMENT` (flexion is capped at the same magnitude). So every step's
+    ``|M_k - M_{k-1}| / h <= R`` holds exactly, and the master's zero-order hold applies exactly these moments.
+    The first moment is the demand at the start (static equilibrium), clipped to the peak. ``anticipation`` (s)
+    evaluates the demand ``speed * anticipation`` metres ahead: an athlete who knows where the curve starts.
     """
 
     def __init__(self, demand: RigidDemand, kp=10.0, kd=0.5, rate_cap=None, peak_moment=None,

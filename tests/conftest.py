@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.fmu_exit import fmu_library_mapped
+from harness.fmu_exit import exit_now
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_IDENTIFIER = "skijump_inrun"
@@ -30,12 +30,11 @@ STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pendi
 # that library's clean-up runs at exit, after the interpreter's finalisation. It sometimes aborts the
 # process there ("corrupted double-linked list", SIGABRT), after every result is delivered (measured here,
 # and seen by the harness's Dask workers). So: child processes are judged by their complete output (see
-# finished()), and this pytest process ends with os._exit once the session is over if such a library is
-# still mapped, so that the session's exit status is pytest's, not the abort's.
+# finished()), and this pytest process ends with harness.fmu_exit.exit_now once the session is over (os._exit
+# if such a library is still mapped), so that the session's exit status is pytest's, not the abort's.
 HEAP_ABORT_MESSAGES = ("corrupted double-linked list", "corrupted unsorted chunks", "double free", "free():",
                        "malloc():")
 _session_status: list[int] = []
-
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -43,10 +42,8 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    if _session_status and fmu_library_mapped():
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_session_status[-1])
+    if _session_status:
+        exit_now(_session_status[-1])  # returns unless an FMU library is mapped
 
 
 def finished(proc: subprocess.CompletedProcess, last_line_prefix: str = "{") -> bool:

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from harness import coupling as cp
+from harness import cosim as cp
 from harness.controllers import (
     HUMAN_PEAK_MOMENT,
     HUMAN_RATE_CAP,
@@ -109,9 +109,7 @@ def test_orderings_and_communication_step(fmu, rigid):
     kw = {"kp": 200.0, "kd": 4.0, "feedforward": cp.release_moments(rigid)}
     runs = {}
     for key, step, ordering in (("j1", 1e-3, "jacobi"), ("g1", 1e-3, "gauss-seidel"), ("j2", 2e-3, "jacobi")):
-        cs = cp.controller_system(PDController(**kw), fmu, step=step)
-        cs.ordering = ordering
-        runs[key] = cs.run(0.5).result
+        runs[key] = cp.controller_system(PDController(**kw), fmu, step=step, ordering=ordering).run(0.5).result
     np.testing.assert_array_equal(runs["j1"]["knee_angle"], runs["g1"]["knee_angle"])
     j2 = runs["j2"]
     assert np.allclose(j2["time"], np.arange(len(j2)) * 2e-3)

@@ -15,9 +15,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness import cosim_tools as ct
-from harness import coupling as cp
+from harness import cosim as cp
 from harness.controllers import JOINTS
+from harness.cosim import docs, tools
+from harness.cosim.results import prefixed
 
 ROOT = Path(__file__).resolve().parents[1]
 from skijump_fmu.muscle import MuscleModel, MuscleParameters  # noqa: E402
@@ -180,22 +181,24 @@ def _shipped_excitations(text: str) -> dict[str, float]:
 
 def test_shipped_structures_are_current(rigid):
     """The shipped OSP/SSP sources hold the excitations computed from the current in-run FMU (to 1e-9), and are
-    what ``python -m harness.coupling write-structures`` writes (regenerate them if the core's demand changed)."""
+    what ``python -m harness.cosim write-structures`` writes (regenerate them if the core's demand changed)."""
     exc = cp.equilibrium_excitations(rigid)
-    osp = ct.OSP_FILE.read_text(encoding="utf-8")
-    ssv = ct.SSV_FILE.read_text(encoding="utf-8")
-    for text in (osp, ssv):
-        shipped = _shipped_excitations(text)
-        for key, value in exc.items():
-            assert shipped[key] == pytest.approx(value, rel=1e-9), key
-    shipped = _shipped_excitations(osp)
-    assert osp == ct.osp_structure(*ct.structure_values(shipped, cp.DEFAULT_PARAMETERS, angle_source=0))
-    assert ssv == ct.ssv_parameters(*ct.structure_values(shipped, cp.DEFAULT_PARAMETERS, angle_source=1))
-    assert ct.SSD_FILE.read_text(encoding="utf-8") == ct.ssd_structure()
+    for structure in (tools.MUSCLE, tools.THREE):
+        osp = structure.osp_file.read_text(encoding="utf-8")
+        ssv = structure.ssv_file.read_text(encoding="utf-8")
+        for text in (osp, ssv):
+            shipped = _shipped_excitations(text)
+            for key, value in exc.items():
+                assert shipped[key] == pytest.approx(value, rel=1e-9), key
+        shipped = _shipped_excitations(osp)
+        assert osp == tools.osp_structure(structure, docs.structure_values(structure, shipped, for_ssp=False))
+        assert ssv == tools.ssv_parameters(structure, docs.structure_values(structure, shipped, for_ssp=True))
+    for structure in tools.SHIPPED.values():
+        assert structure.ssd_file.read_text(encoding="utf-8") == tools.ssd_structure(structure)
 
 
-def _compare(tool: np.ndarray, master: np.ndarray) -> dict[str, float]:
-    """Max |tool - master| over shared times, per quantity kind."""
+def _compare(tool: np.ndarray, master: np.ndarray, moment: str = "muscle.{j}_moment") -> dict[str, float]:
+    """Max |tool - master| over shared times, per quantity kind (both with ``inrun.`` columns)."""
     times = np.intersect1d(np.round(tool["time"], 9), np.round(master["time"], 9))
     assert len(times) > 1000
     it = np.searchsorted(np.round(tool["time"], 9), times)
@@ -203,29 +206,29 @@ def _compare(tool: np.ndarray, master: np.ndarray) -> dict[str, float]:
     gaps = {"angle": 0.0, "moment": 0.0}
     for j in JOINTS:
         gaps["angle"] = max(gaps["angle"], float(np.max(np.abs(tool[f"inrun.{j}_angle"][it]
-                                                               - master[f"{j}_angle"][im]))))
-        gaps["moment"] = max(gaps["moment"], float(np.max(np.abs(tool[f"muscle.{j}_moment"][it]
-                                                                 - master[f"muscle.{j}_moment"][im]))))
+                                                               - master[f"inrun.{j}_angle"][im]))))
+        column = moment.format(j=j)
+        gaps["moment"] = max(gaps["moment"], float(np.max(np.abs(tool[column][it] - master[column][im]))))
     return gaps
+
+
+def run_tool_in_child(what: str, system: str, stop: float, out: Path, fmus: dict) -> subprocess.CompletedProcess:
+    """``python -m harness.cosim osp|ssp --system SYSTEM`` in a child process (libcosim may abort a process)."""
+    return subprocess.run([sys.executable, "-m", "harness.cosim", what, "--system", system, "--stop", repr(stop),
+                           "--out", str(out), "--inrun-fmu", str(fmus["inrun"]),
+                           "--muscle-fmu", str(fmus.get("muscle", "none")),
+                           "--pd-fmu", str(fmus.get("controller", "none"))],
+                          capture_output=True, text=True, env=env(), cwd=out.parent, timeout=600, check=False)
 
 
 def test_libcosimpy_matches_our_master(muscle_run, fmu, muscle_fmu, e1, tmp_path):
     """The shipped OspSystemStructure.xml (FMU sources pointed at the built FMUs) in libcosimpy, child process."""
     pytest.importorskip("libcosimpy")
-    text = ct.OSP_FILE.read_text(encoding="utf-8")
-    # libcosim 0.0.6 ignores FMI 2.0 Enumeration variables (moment_mode): the build's Integer variant
-    text = text.replace('source="../../dist/skijump_inrun_integers.fmu"',
-                        f'source="{Path(fmu).with_name("skijump_inrun_integers.fmu")}"')
-    text = text.replace('source="../../dist/muscle_torque.fmu"', f'source="{muscle_fmu}"')
-    osp = tmp_path / "OspSystemStructure.xml"
-    osp.write_text(text, encoding="utf-8")
     stop = float(muscle_run.result["time"][-1])
-    proc = subprocess.run([sys.executable, "-m", "harness.coupling", "osp", "--osp", str(osp), "--stop",
-                           repr(stop), "--out", str(tmp_path / "osp")], capture_output=True, text=True, env=env(),
-                          cwd=tmp_path, timeout=600, check=False)
+    proc = run_tool_in_child("osp", "muscle", stop, tmp_path / "osp", {"inrun": fmu, "muscle": muscle_fmu})
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
     tool = cp.read_csv(tmp_path / "osp" / "result.csv")
-    gaps = _compare(tool, muscle_run.result)
+    gaps = _compare(tool, prefixed(muscle_run.result))
     print("libcosimpy vs master:", gaps)
     for kind, tol in TOOL_TOLERANCE.items():
         assert gaps[kind] <= tol, (kind, gaps[kind])
@@ -234,12 +237,12 @@ def test_libcosimpy_matches_our_master(muscle_run, fmu, muscle_fmu, e1, tmp_path
 def test_ssp_matches_our_master(muscle_run, fmu, muscle_fmu, rigid, e1, tmp_path):
     """The shipped .ssd/.ssv packaged with the FMUs, run by fmpy.ssp.simulate_ssp, vs our master with fmpy.ssp's
     first step (all connected inputs 0) and the muscle's angle_source = 1; and the effect of that first step."""
-    ssp = ct.build_ssp(tmp_path / "inrun_muscle.ssp", Path(fmu), muscle_fmu)
+    ssp = tools.build_ssp(tools.MUSCLE, tmp_path / "inrun_muscle.ssp", {"inrun": fmu, "muscle": muscle_fmu})
     stop = float(muscle_run.result["time"][-1])
-    tool = ct.run_ssp(ssp, stop)
+    tool = tools.run_ssp(ssp, stop)
     same = cp.muscle_system(fmu, muscle_fmu, rigid=rigid, muscle_parameters={"angle_source": 1},
                             zero_first_inputs=True, collapse_limit=None).run(stop)
-    gaps = _compare(tool, same.result)
+    gaps = _compare(tool, prefixed(same.result))
     print("fmpy.ssp vs master (same first step):", gaps)
     for kind, tol in TOOL_TOLERANCE.items():
         assert gaps[kind] <= tol, (kind, gaps[kind])

@@ -7,8 +7,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -31,9 +29,8 @@ def test_readme_opens_with_the_two_commands():
 # The internal design notes are not shipped: no file may cite them. (Their names are assembled here so that this
 # file does not cite them itself.)
 INTERNAL_NOTES = tuple(f"{name}.md" for name in ("MODEL", "INTERFACE", "FMI_NOTES", "STYLE")) + ("../" + "shared",)
-#: Files owned by another branch that still cite the notes; the xfail below goes once they are merged.
-PENDING = ("docs/coupling.md", "harness/controllers.py", "harness/figures.py", "fmu_src/pd_controller/README.md",
-           "fmu_src/pd_controller/build.py")
+#: Files owned by another branch that still cite the notes (remove each one here when it is changed).
+PENDING = ("harness/figures.py",)
 NOT_SCANNED = ("tests/references/",)  # stored results, not prose
 
 
@@ -71,10 +68,10 @@ def test_no_file_outside_the_pending_ones_cites_the_internal_notes():
     assert citations_of_the_notes(names) == {}
 
 
-@pytest.mark.xfail(strict=False, reason=f"still citing the internal notes, to be changed on another branch: "
-                                        f"{', '.join(PENDING)}")
-def test_no_file_cites_the_internal_notes():
-    assert citations_of_the_notes(repository_files()) == {}
+def test_the_pending_files_are_exactly_those_still_citing_the_notes():
+    """Every file is scanned: the only citations left are in the PENDING files, and each of them still has one
+    (so the list cannot go stale and hide a new citation)."""
+    assert sorted(citations_of_the_notes(repository_files())) == sorted(PENDING)
 
 
 # --- links -----------------------------------------------------------------------------------------------------

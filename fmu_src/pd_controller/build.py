@@ -65,7 +65,7 @@ DESCRIPTION = ("Joint-level PID controller for ankle, knee and hip (deg in, N.m 
                "defaults hold the K120 HRS in-run crouch of skijump_inrun in absolute moment mode.")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 JOINTS = ("ankle", "knee", "hip")
-POSTURE = {"ankle": 50.0, "knee": 77.0, "hip": 32.0}  # deg: the in-run posture of the paper (MODEL.md)
+POSTURE = {"ankle": 50.0, "knee": 77.0, "hip": 32.0}  # deg: the in-run posture of the paper (docs/model.md#conventions)
 # N.m: the rigid dummy's holding moments at release in the K120 HRS scenario with the default body
 # (skijump_inrun in offset mode with zero offsets: 90.74, 48.33, 95.13 N.m at t = 0), to 0.1 N.m.
 HOLDING_AT_RELEASE = {"ankle": 90.7, "knee": 48.3, "hip": 95.1}

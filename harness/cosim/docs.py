@@ -1,0 +1,122 @@
+"""Regenerating what docs/coupling.md shows (deliberately): the shipped structure files, figures and numbers."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from harness.controllers import JOINTS, HumanLimitedController, PDController, RigidDemand
+from harness.cosim import figures, systems, tools
+from harness.cosim.metrics import coupling_metrics
+from harness.cosim.results import prefixed
+from harness.run import atomic_write_text, dumps
+
+DOCS_DIR = systems.ROOT / "docs" / "coupling"
+
+
+def structure_values(structure: tools.Structure, excitations, for_ssp: bool) -> dict[str, dict]:
+    """Initial values of a shipped system's components. fmpy.ssp feeds 0 to every input during the first step:
+    there the muscle FMU integrates its joint angles from the rates (``angle_source`` 1), which are 0 at rest."""
+    values = {"inrun": {**systems.DEFAULT_PARAMETERS, "moment_mode": 1}, "controller": {},
+              "muscle": {**{k: float(v) for k, v in excitations.items()}, "angle_source": int(for_ssp)}}
+    return {c: values[c] for c in structure.components}
+
+
+def write_structures(inrun_fmu=systems.INRUN_FMU) -> list[Path]:
+    """Regenerate the shipped OSP and SSP sources from the current in-run FMU (a deliberate act)."""
+    rigid = systems.rigid_run(inrun_fmu, stop_time=1e-3).result
+    excitations = systems.equilibrium_excitations(rigid)
+    written = []
+    for structure in tools.SHIPPED.values():
+        structure.folder.mkdir(parents=True, exist_ok=True)
+        texts = {structure.osp_file: tools.osp_structure(structure, structure_values(structure, excitations, False)),
+                 structure.ssd_file: tools.ssd_structure(structure),
+                 structure.ssv_file: tools.ssv_parameters(structure, structure_values(structure, excitations, True))}
+        for path, text in texts.items():
+            path.write_text(text, encoding="utf-8")
+            written.append(path)
+    return written
+
+
+def max_angle_gap(a: np.ndarray, b: np.ndarray) -> float:
+    """Max |a - b| of the three joint angles (deg) over a's rows (b interpolated; both ``inrun.`` columns)."""
+    return max(float(np.max(np.abs(a[f"inrun.{j}_angle"] - np.interp(a["time"], b["time"], b[f"inrun.{j}_angle"]))))
+               for j in JOINTS)
+
+
+def excursions(res: np.ndarray) -> dict:
+    """Largest |angle - release angle| (deg) per joint within the 200 ms after E1 and after E2, and the outcome."""
+    m = coupling_metrics(res)
+    return {"outcome": int(res["outcome"][-1]), "end_time": float(res["time"][-1]),
+            **{f"{j}_excursion_{e}": m[f"{j}_excursion_{e}"] for e in ("E1", "E2") for j in JOINTS}}
+
+
+def _python_controllers(numbers, rigid, inrun_fmu, outdir) -> None:
+    pd = PDController(kp=200.0, kd=4.0, feedforward=systems.release_moments(rigid))
+    cr = systems.controller_system(pd, inrun_fmu).run(systems.STOP_TIME)
+    numbers["pd"] = {"status": cr.status, **coupling_metrics(cr.result, rigid)}
+    human = systems.controller_system(HumanLimitedController(RigidDemand.from_result(rigid)), inrun_fmu)
+    cr = human.run(systems.STOP_TIME)
+    numbers["human"] = {"status": cr.status, **coupling_metrics(cr.result, rigid)}
+    figures.coupling_figures(cr.result, outdir, "human-limited controller", rigid, stem="human")
+
+
+def _muscle(numbers, rigid, fmus, outdir, tmp) -> None:
+    mus = systems.muscle_system(fmus["inrun"], fmus["muscle"], rigid=rigid).run(systems.STOP_TIME)
+    numbers["muscle"] = {"status": mus.status, "message": mus.message,
+                         "excitations": systems.equilibrium_excitations(rigid), **coupling_metrics(mus.result, rigid)}
+    figures.coupling_figures(mus.result, outdir, "constant-activation muscle FMU", rigid, stem="muscle")
+    figures.muscle_detail(mus.result, rigid, outdir / "muscle_detail.png")
+    stop = float(mus.result["time"][-1])
+    osp = tools.run_osp(tools.MUSCLE, tools.osp_with_sources(tools.MUSCLE, tmp / "muscle", fmus), stop)
+    ssp = tools.run_ssp(tools.build_ssp(tools.MUSCLE, tmp / "muscle.ssp", fmus), stop)
+    same = systems.muscle_system(fmus["inrun"], fmus["muscle"], rigid=rigid, muscle_parameters={"angle_source": 1},
+                                 zero_first_inputs=True, collapse_limit=None).run(stop)
+    figures.tool_figure(mus.result, osp, "libcosimpy", outdir / "osp.png")
+    figures.tool_figure(same.result, ssp, "fmpy.ssp", outdir / "ssp.png")
+    numbers["osp_vs_master_max_angle_gap"] = max_angle_gap(osp, prefixed(mus.result))
+    numbers["ssp_vs_master_max_angle_gap"] = max_angle_gap(ssp, prefixed(same.result))
+
+
+def pd_fmu_runs(fmus, tmp: Path, rigid=None) -> dict[str, np.ndarray]:
+    """The in-run + C controller system in our master (Jacobi, both Gauss-Seidel orders, and fmpy.ssp's zero
+    first step), libcosimpy and fmpy.ssp, and the three-FMU system in the three; results with ``inrun.`` columns."""
+    def master(**kw):
+        return prefixed(systems.pd_fmu_system(fmus["inrun"], fmus["controller"], **kw).run(systems.STOP_TIME).result)
+
+    runs = {"master, Jacobi": master(),
+            "master, Gauss-Seidel (controller first)": master(ordering="gauss-seidel", order=["controller", "inrun"]),
+            "master, Gauss-Seidel (in-run first)": master(ordering="gauss-seidel", order=["inrun", "controller"])}
+    runs["libcosimpy"] = tools.run_osp(tools.CONTROLLER, tools.osp_with_sources(tools.CONTROLLER, tmp / "pd", fmus),
+                                       systems.STOP_TIME)
+    runs["fmpy.ssp"] = tools.run_ssp(tools.build_ssp(tools.CONTROLLER, tmp / "pd.ssp", fmus), systems.STOP_TIME)
+    runs["master, zero first inputs"] = master(zero_first_inputs=True)
+    runs["three FMUs, master"] = master(muscle_fmu=fmus["muscle"], rigid=rigid)
+    runs["three FMUs, libcosimpy"] = tools.run_osp(
+        tools.THREE, tools.osp_with_sources(tools.THREE, tmp / "three", fmus), systems.STOP_TIME)
+    runs["three FMUs, fmpy.ssp"] = tools.run_ssp(tools.build_ssp(tools.THREE, tmp / "three.ssp", fmus),
+                                                 systems.STOP_TIME)
+    return runs
+
+
+def make_docs(outdir=DOCS_DIR, inrun_fmu=systems.INRUN_FMU, muscle_fmu=systems.MUSCLE_FMU,
+              pd_fmu=systems.PD_FMU) -> dict:
+    """Regenerate the figures and numbers of docs/coupling.md (a deliberate act; a few minutes of CPU)."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    fmus = {"inrun": Path(inrun_fmu), "muscle": Path(muscle_fmu), "controller": Path(pd_fmu)}
+    rigid = systems.rigid_run(inrun_fmu).result
+    numbers: dict = {"rigid": {"release_moments": systems.release_moments(rigid)}}
+    _python_controllers(numbers, rigid, inrun_fmu, outdir)
+    with tempfile.TemporaryDirectory(prefix="skijump_docs_") as tmp:
+        _muscle(numbers, rigid, fmus, outdir, Path(tmp))
+        runs = pd_fmu_runs(fmus, Path(tmp), rigid)
+    reference = runs["master, Jacobi"]
+    numbers["pd_fmu"] = {label: {**excursions(res), "max_angle_gap_vs_master_jacobi": max_angle_gap(res, reference)}
+                         for label, res in runs.items()}
+    shown = ("master, Jacobi", "master, Gauss-Seidel (controller first)", "libcosimpy", "three FMUs, libcosimpy")
+    figures.agreement_figure({k: runs[k] for k in shown}, outdir / "pd_fmu_agreement.png")
+    atomic_write_text(outdir / "numbers.json", dumps(numbers))
+    return numbers
