@@ -98,6 +98,16 @@ VARIABLES: tuple[Variable, ...] = (
     *(Variable(f"{j}_error_integral", "Real", "local", "continuous", None, "deg.s",
                f"Integral of ({j}_target - {j}_angle) over time since initialisation, advanced by fmi2DoStep "
                "exactly for the input held over the step.") for j in JOINTS),
+    # Appended after the first release (value references above unchanged):
+    Variable("angle_source", "Integer", "parameter", "fixed", 0, "1",
+             "Which joint angles the controller uses: 0 the angle inputs; 1 the angles integrated from the rate "
+             "inputs, starting at the targets (a body released in the target posture). 1 is for hosts that feed "
+             "0 to every input before their first exchange (libcosim 0.0.6 with an FMU whose outputs are 0 in "
+             "initialisation mode; fmpy.ssp during its first step): a zero rate is right at rest, a zero angle "
+             "is not.", 0, 1),
+    *(Variable(f"{j}_angle_estimate", "Real", "local", "continuous", None, "deg",
+               f"{JOINT_LABEL[j]} angle integrated from {j}_rate since initialisation, starting at {j}_target "
+               "(used when angle_source = 1).") for j in JOINTS),
 )
 
 # Outputs at communication points: M_j = bias_j + kp (target_j - angle_j) + ki I_j - kd rate_j. Direct
@@ -107,7 +117,8 @@ OUTPUT_DEPENDENCIES: dict[str, tuple[tuple[str, str], ...]] = {
 }
 # In Initialization Mode the integral is 0, so ki does not enter.
 INITIAL_DEPENDENCIES: dict[str, tuple[str, ...]] = {
-    f"{j}_moment": ("kp", "kd", f"{j}_target", f"{j}_bias", f"{j}_angle", f"{j}_rate") for j in JOINTS
+    f"{j}_moment": ("kp", "kd", f"{j}_target", f"{j}_bias", f"{j}_angle", f"{j}_rate", "angle_source")
+    for j in JOINTS
 }
 
 CAPABILITIES: dict[str, object] = {
@@ -316,6 +327,7 @@ def c_header(variables: Sequence[Variable], log_categories: Sequence[tuple[str, 
         "#define PD_CONTROLLER_VARIABLES_H",
         "",
         "typedef enum { PD_PARAMETER, PD_INPUT, PD_OUTPUT, PD_LOCAL } PdCausality;",
+        "typedef enum { PD_REAL, PD_INTEGER } PdKind;",
         "",
         "typedef struct {",
         "    const char *name;",
@@ -325,13 +337,14 @@ def c_header(variables: Sequence[Variable], log_categories: Sequence[tuple[str, 
         "    double min, max;     /* valid range of a parameter: finite and within [min, max] where given */",
         "    const char *range;   /* the valid range as text, for messages */",
         "    const char *unit;",
+        "    PdKind kind;         /* Integers are held as doubles too, with integral values */",
         "} PdVariable;",
         "",
         f"#define PD_N_VARIABLES {len(variables)}",
     ]
     for vr, v in enumerate(variables):
-        if v.kind != "Real":
-            raise ValueError(f"{v.name}: the C code handles Real variables only, not {v.kind}")
+        if v.kind not in ("Real", "Integer"):
+            raise ValueError(f"{v.name}: the C code handles Real and Integer variables only, not {v.kind}")
         lines.append(f"#define VR_{v.name.upper()} {vr}u")
     lines += ["", "static const PdVariable PD_VARIABLES[PD_N_VARIABLES] = {"]
     for v in variables:
@@ -340,7 +353,7 @@ def c_header(variables: Sequence[Variable], log_categories: Sequence[tuple[str, 
             f"    {{{_c_string(v.name)}, {causality[v.causality]}, {_c_double(start)}, "
             f"{int(v.min is not None)}, {int(v.min_exclusive)}, {int(v.max is not None)}, "
             f"{_c_double(v.min if v.min is not None else 0.0)}, {_c_double(v.max if v.max is not None else 0.0)}, "
-            f"{_c_string(_range_text(v))}, {_c_string(v.unit)}}},")
+            f"{_c_string(_range_text(v))}, {_c_string(v.unit)}, PD_{v.kind.upper()}}},")
     lines += ["};", "", f"#define PD_N_LOG_CATEGORIES {len(log_categories)}"]
     for i, (name, _) in enumerate(log_categories):
         lines.append(f"#define {_macro(name)} {i}")

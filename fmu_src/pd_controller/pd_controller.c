@@ -7,6 +7,9 @@
  *     I_j = integral of (target_j - angle_j) dt since initialisation              [deg.s]
  *
  * Angles in deg, rates in deg/s, kp in N.m/deg, ki in N.m/(deg.s), kd in N.m.s/deg, bias in N.m.
+ * angle_j is the angle input (angle_source = 0), or with angle_source = 1 the estimate E_j: E_j = target_j at
+ * the end of initialisation, and fmi2DoStep(t, h) advances it by rate_j h (for hosts that feed 0 to the inputs
+ * before their first exchange: a zero rate is right at rest, a zero angle is not).
  * fmi2DoStep(t, h) advances I_j by (target_j - angle_j) h: exact for the input held constant over the step
  * (the zero-order hold every fixed-step master applies). The outputs are computed whenever they are read,
  * from the current inputs and integrals, so they have direct feedthrough from the same joint's angle and
@@ -63,6 +66,8 @@ static const fmi2ValueReference VR_RATE[N_JOINTS] = {VR_ANKLE_RATE, VR_KNEE_RATE
 static const fmi2ValueReference VR_MOMENT[N_JOINTS] = {VR_ANKLE_MOMENT, VR_KNEE_MOMENT, VR_HIP_MOMENT};
 static const fmi2ValueReference VR_INTEGRAL[N_JOINTS] = {VR_ANKLE_ERROR_INTEGRAL, VR_KNEE_ERROR_INTEGRAL,
                                                          VR_HIP_ERROR_INTEGRAL};
+static const fmi2ValueReference VR_ESTIMATE[N_JOINTS] = {VR_ANKLE_ANGLE_ESTIMATE, VR_KNEE_ANGLE_ESTIMATE,
+                                                         VR_HIP_ANGLE_ESTIMATE};
 
 /* --- states of the FMI 2.0 Co-Simulation state machine ------------------------------------------------ */
 typedef enum {
@@ -187,9 +192,14 @@ static void set_start_values(ModelState *s) {
     s->mode = MODE_INSTANTIATED;
 }
 
+/* The joint angle the control law uses (deg): the input, or the estimate integrated from the rates. */
+static double joint_angle(const ModelState *s, int j) {
+    return s->values[VR_ANGLE_SOURCE] == 1.0 ? s->values[VR_ESTIMATE[j]] : s->values[VR_ANGLE[j]];
+}
+
 static double joint_moment(const ModelState *s, int j) {
     const double *v = s->values;
-    return v[VR_BIAS[j]] + v[VR_KP] * (v[VR_TARGET[j]] - v[VR_ANGLE[j]]) + v[VR_KI] * v[VR_INTEGRAL[j]]
+    return v[VR_BIAS[j]] + v[VR_KP] * (v[VR_TARGET[j]] - joint_angle(s, j)) + v[VR_KI] * v[VR_INTEGRAL[j]]
            - v[VR_KD] * v[VR_RATE[j]];
 }
 
@@ -350,6 +360,7 @@ FMI2_Export fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
                   "(fmi2Reset to start over)", invalid, invalid > 1 ? "s" : "");
         return fmi2Error;
     }
+    for (i = 0; i < N_JOINTS; i++) inst->s.values[VR_ESTIMATE[i]] = inst->s.values[VR_TARGET[i]];
     inst->s.mode = MODE_STEP_COMPLETE;
     LOG_CALL(inst, "fmi2ExitInitializationMode");
     return fmi2OK;
@@ -379,15 +390,43 @@ static int check_arrays(Instance *inst, const char *function, const fmi2ValueRef
     return 0;
 }
 
+/* 0 if vr is a variable of this kind; otherwise logs why and returns 1. */
+static int wrong_kind(Instance *inst, const char *function, fmi2ValueReference vr, PdKind kind) {
+    if (vr >= PD_N_VARIABLES) {
+        LOG_ERROR(inst, "%s: unknown value reference %u", function, (unsigned)vr);
+        return 1;
+    }
+    if (PD_VARIABLES[vr].kind != kind) {
+        LOG_ERROR(inst, "%s: %s is %s variable", function, PD_VARIABLES[vr].name,
+                  PD_VARIABLES[vr].kind == PD_INTEGER ? "an Integer" : "a Real");
+        return 1;
+    }
+    return 0;
+}
+
+/* 0 if the variable vr may be set now (inputs always, fixed parameters until initialisation ends). */
+static int not_settable(Instance *inst, const char *function, fmi2ValueReference vr) {
+    switch (PD_VARIABLES[vr].causality) {
+    case PD_INPUT:
+        return 0;
+    case PD_PARAMETER:  /* variability fixed: before the end of initialisation only */
+        if (inst->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION)) return 0;
+        LOG_ERROR(inst, "%s: %s is a fixed parameter and cannot be set in state %s", function,
+                  PD_VARIABLES[vr].name, mode_name(inst->s.mode));
+        return 1;
+    default:
+        LOG_ERROR(inst, "%s: %s is an %s and cannot be set", function, PD_VARIABLES[vr].name,
+                  PD_VARIABLES[vr].causality == PD_OUTPUT ? "output" : "internal (local) variable");
+        return 1;
+    }
+}
+
 FMI2_Export fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, fmi2Real value[]) {
     size_t i;
     BEGIN("fmi2GetReal", MASK_GET, NULL);
     if (check_arrays(inst, "fmi2GetReal", vr, nvr, value)) return fmi2Error;
     for (i = 0; i < nvr; i++) {
-        if (vr[i] >= PD_N_VARIABLES) {
-            LOG_ERROR(inst, "fmi2GetReal: unknown value reference %u", (unsigned)vr[i]);
-            return fmi2Error;
-        }
+        if (wrong_kind(inst, "fmi2GetReal", vr[i], PD_REAL)) return fmi2Error;
     }
     for (i = 0; i < nvr; i++) value[i] = value_of(&inst->s, vr[i]);
     return fmi2OK;
@@ -399,34 +438,19 @@ FMI2_Export fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[
     BEGIN("fmi2SetReal", MASK_SET, NULL);
     if (check_arrays(inst, "fmi2SetReal", vr, nvr, value)) return fmi2Error;
     for (i = 0; i < nvr; i++) {  /* all or nothing */
-        if (vr[i] >= PD_N_VARIABLES) {
-            LOG_ERROR(inst, "fmi2SetReal: unknown value reference %u", (unsigned)vr[i]);
+        if (wrong_kind(inst, "fmi2SetReal", vr[i], PD_REAL) || not_settable(inst, "fmi2SetReal", vr[i]))
             return fmi2Error;
-        }
-        switch (PD_VARIABLES[vr[i]].causality) {
-        case PD_INPUT:
-            break;
-        case PD_PARAMETER:  /* variability fixed: before the end of initialisation only */
-            if (inst->s.mode & (MODE_INSTANTIATED | MODE_INITIALIZATION)) break;
-            LOG_ERROR(inst, "fmi2SetReal: %s is a fixed parameter and cannot be set in state %s",
-                      PD_VARIABLES[vr[i]].name, mode_name(inst->s.mode));
-            return fmi2Error;
-        default:
-            LOG_ERROR(inst, "fmi2SetReal: %s is an %s and cannot be set", PD_VARIABLES[vr[i]].name,
-                      PD_VARIABLES[vr[i]].causality == PD_OUTPUT ? "output" : "internal (local) variable");
-            return fmi2Error;
-        }
     }
     for (i = 0; i < nvr; i++) inst->s.values[vr[i]] = value[i];
     return fmi2OK;
 }
 
-/* This FMU has no Integer, Boolean or String variables: any value reference is unknown. */
+/* This FMU has no Boolean or String variables: any value reference is unknown. */
 static fmi2Status no_variables(Instance *inst, const char *function, const fmi2ValueReference vr[], size_t nvr,
                                const void *value) {
     if (check_arrays(inst, function, vr, nvr, value)) return fmi2Error;
     if (nvr > 0) {
-        LOG_ERROR(inst, "%s: unknown value reference %u (this FMU has Real variables only)", function,
+        LOG_ERROR(inst, "%s: unknown value reference %u (this FMU has Real and Integer variables only)", function,
                   (unsigned)vr[0]);
         return fmi2Error;
     }
@@ -435,8 +459,14 @@ static fmi2Status no_variables(Instance *inst, const char *function, const fmi2V
 
 FMI2_Export fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                       fmi2Integer value[]) {
+    size_t i;
     BEGIN("fmi2GetInteger", MASK_GET, NULL);
-    return no_variables(inst, "fmi2GetInteger", vr, nvr, value);
+    if (check_arrays(inst, "fmi2GetInteger", vr, nvr, value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {
+        if (wrong_kind(inst, "fmi2GetInteger", vr[i], PD_INTEGER)) return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) value[i] = (fmi2Integer)inst->s.values[vr[i]];
+    return fmi2OK;
 }
 
 FMI2_Export fmi2Status fmi2GetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -453,8 +483,15 @@ FMI2_Export fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference v
 
 FMI2_Export fmi2Status fmi2SetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
                                       const fmi2Integer value[]) {
+    size_t i;
     BEGIN("fmi2SetInteger", MASK_SET, NULL);
-    return no_variables(inst, "fmi2SetInteger", vr, nvr, value);
+    if (check_arrays(inst, "fmi2SetInteger", vr, nvr, value)) return fmi2Error;
+    for (i = 0; i < nvr; i++) {  /* all or nothing */
+        if (wrong_kind(inst, "fmi2SetInteger", vr[i], PD_INTEGER) || not_settable(inst, "fmi2SetInteger", vr[i]))
+            return fmi2Error;
+    }
+    for (i = 0; i < nvr; i++) inst->s.values[vr[i]] = (double)value[i];
+    return fmi2OK;
 }
 
 FMI2_Export fmi2Status fmi2SetBoolean(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
@@ -714,7 +751,7 @@ FMI2_Export fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2V
 
 FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint,
                                   fmi2Real communicationStepSize, fmi2Boolean noSetFMUStatePriorToCurrentPoint) {
-    double integral[N_JOINTS];
+    double integral[N_JOINTS], estimate[N_JOINTS];
     char a[32], b[32];
     int i, j;
     BEGIN("fmi2DoStep", MODE_STEP_COMPLETE,
@@ -745,15 +782,19 @@ FMI2_Export fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunication
     }
     for (j = 0; j < N_JOINTS; j++) {  /* exact for the input held over [t, t + h] */
         const double *v = inst->s.values;
-        integral[j] = v[VR_INTEGRAL[j]] + (v[VR_TARGET[j]] - v[VR_ANGLE[j]]) * communicationStepSize;
-        if (!isfinite(integral[j])) {
+        integral[j] = v[VR_INTEGRAL[j]] + (v[VR_TARGET[j]] - joint_angle(&inst->s, j)) * communicationStepSize;
+        estimate[j] = v[VR_ESTIMATE[j]] + v[VR_RATE[j]] * communicationStepSize;
+        if (!isfinite(integral[j]) || !isfinite(estimate[j])) {
             inst->s.mode = MODE_STEP_FAILED;
-            log_msg(inst, fmi2Discard, LOG_STATUS_DISCARD, "fmi2DoStep: the %s error integral would overflow; "
+            log_msg(inst, fmi2Discard, LOG_STATUS_DISCARD, "fmi2DoStep: the %s error integral or angle estimate would overflow; "
                     "step refused at t = %s s, state unchanged", JOINT[j], real_text(b, sizeof b, inst->s.time));
             return fmi2Discard;
         }
     }
-    for (j = 0; j < N_JOINTS; j++) inst->s.values[VR_INTEGRAL[j]] = integral[j];
+    for (j = 0; j < N_JOINTS; j++) {
+        inst->s.values[VR_INTEGRAL[j]] = integral[j];
+        inst->s.values[VR_ESTIMATE[j]] = estimate[j];
+    }
     inst->s.time = currentCommunicationPoint + communicationStepSize;
     LOG_CALL(inst, "fmi2DoStep(t = %s s, h = %s s)", real_text(a, sizeof a, currentCommunicationPoint),
              real_text(b, sizeof b, communicationStepSize));

@@ -9,7 +9,7 @@ import numpy as np
 
 from harness.controllers import JOINTS, HumanLimitedController, PDController, RigidDemand
 from harness.cosim import figures, systems, tools
-from harness.cosim.metrics import coupling_metrics
+from harness.cosim.metrics import coupling_metrics, event_excursions
 from harness.cosim.results import prefixed
 from harness.run import atomic_write_text, dumps
 
@@ -18,8 +18,11 @@ DOCS_DIR = systems.ROOT / "docs" / "coupling"
 
 def structure_values(structure: tools.Structure, excitations, for_ssp: bool) -> dict[str, dict]:
     """Initial values of a shipped system's components. fmpy.ssp feeds 0 to every input during the first step:
-    there the muscle FMU integrates its joint angles from the rates (``angle_source`` 1), which are 0 at rest."""
-    values = {"inrun": {**systems.DEFAULT_PARAMETERS, "moment_mode": 1}, "controller": {},
+    there the muscle FMU integrates its joint angles from the rates (``angle_source`` 1), which are 0 at rest. The
+    C controller does so in both tools (:data:`systems.SHIPPED_CONTROLLER_PARAMETERS`): libcosim also hands it
+    the in-run FMU's initialisation-mode outputs, which are 0."""
+    values = {"inrun": {**systems.DEFAULT_PARAMETERS, "moment_mode": 1},
+              "controller": dict(systems.SHIPPED_CONTROLLER_PARAMETERS),
               "muscle": {**{k: float(v) for k, v in excitations.items()}, "angle_source": int(for_ssp)}}
     return {c: values[c] for c in structure.components}
 
@@ -44,13 +47,6 @@ def max_angle_gap(a: np.ndarray, b: np.ndarray) -> float:
     """Max |a - b| of the three joint angles (deg) over a's rows (b interpolated; both ``inrun.`` columns)."""
     return max(float(np.max(np.abs(a[f"inrun.{j}_angle"] - np.interp(a["time"], b["time"], b[f"inrun.{j}_angle"]))))
                for j in JOINTS)
-
-
-def excursions(res: np.ndarray) -> dict:
-    """Largest |angle - release angle| (deg) per joint within the 200 ms after E1 and after E2, and the outcome."""
-    m = coupling_metrics(res)
-    return {"outcome": int(res["outcome"][-1]), "end_time": float(res["time"][-1]),
-            **{f"{j}_excursion_{e}": m[f"{j}_excursion_{e}"] for e in ("E1", "E2") for j in JOINTS}}
 
 
 def _python_controllers(numbers, rigid, inrun_fmu, outdir) -> None:
@@ -81,24 +77,40 @@ def _muscle(numbers, rigid, fmus, outdir, tmp) -> None:
 
 
 def pd_fmu_runs(fmus, tmp: Path, rigid=None) -> dict[str, np.ndarray]:
-    """The in-run + C controller system in our master (Jacobi, both Gauss-Seidel orders, and fmpy.ssp's zero
-    first step), libcosimpy and fmpy.ssp, and the three-FMU system in the three; results with ``inrun.`` columns."""
-    def master(**kw):
-        return prefixed(systems.pd_fmu_system(fmus["inrun"], fmus["controller"], **kw).run(systems.STOP_TIME).result)
+    """The in-run + C controller system (the shipped controller parameters unless said otherwise) in our master
+    (Jacobi, both Gauss-Seidel orders, the controller's defaults, fmpy.ssp's zero first step), libcosimpy and
+    fmpy.ssp, and the three-FMU system likewise; results with ``inrun.`` columns, by label."""
+    def master(controller=systems.SHIPPED_CONTROLLER_PARAMETERS, **kw):
+        cs = systems.pd_fmu_system(fmus["inrun"], fmus["controller"], controller_parameters=controller, rigid=rigid,
+                                   **kw)
+        return prefixed(cs.run(systems.STOP_TIME).result)
 
-    runs = {"master, Jacobi": master(),
+    def osp(structure):
+        return tools.run_osp(structure, tools.osp_with_sources(structure, tmp / structure.name, fmus),
+                             systems.STOP_TIME)
+
+    def ssp(structure):
+        return tools.run_ssp(tools.build_ssp(structure, tmp / f"{structure.name}.ssp", fmus), systems.STOP_TIME)
+
+    three = {"muscle_fmu": fmus["muscle"]}
+    return {"master, Jacobi": master(),
             "master, Gauss-Seidel (controller first)": master(ordering="gauss-seidel", order=["controller", "inrun"]),
-            "master, Gauss-Seidel (in-run first)": master(ordering="gauss-seidel", order=["inrun", "controller"])}
-    runs["libcosimpy"] = tools.run_osp(tools.CONTROLLER, tools.osp_with_sources(tools.CONTROLLER, tmp / "pd", fmus),
-                                       systems.STOP_TIME)
-    runs["fmpy.ssp"] = tools.run_ssp(tools.build_ssp(tools.CONTROLLER, tmp / "pd.ssp", fmus), systems.STOP_TIME)
-    runs["master, zero first inputs"] = master(zero_first_inputs=True)
-    runs["three FMUs, master"] = master(muscle_fmu=fmus["muscle"], rigid=rigid)
-    runs["three FMUs, libcosimpy"] = tools.run_osp(
-        tools.THREE, tools.osp_with_sources(tools.THREE, tmp / "three", fmus), systems.STOP_TIME)
-    runs["three FMUs, fmpy.ssp"] = tools.run_ssp(tools.build_ssp(tools.THREE, tmp / "three.ssp", fmus),
-                                                 systems.STOP_TIME)
-    return runs
+            "master, Gauss-Seidel (in-run first)": master(ordering="gauss-seidel", order=["inrun", "controller"]),
+            "master, Jacobi, angle inputs (angle_source 0)": master(controller={}),
+            "libcosimpy": osp(tools.CONTROLLER),
+            "master, Jacobi, zero first inputs": master(zero_first_inputs=True),
+            "fmpy.ssp": ssp(tools.CONTROLLER),
+            "three FMUs, master": master(**three),
+            "three FMUs, libcosimpy": osp(tools.THREE),
+            "three FMUs, master, zero first inputs": master(zero_first_inputs=True, muscle_parameters={
+                "angle_source": 1}, **three),
+            "three FMUs, fmpy.ssp": ssp(tools.THREE)}
+
+
+#: which run each run is compared with (the same semantics of the first exchange)
+COMPARED_WITH = {"libcosimpy": "master, Jacobi", "fmpy.ssp": "master, Jacobi, zero first inputs",
+                 "three FMUs, libcosimpy": "three FMUs, master",
+                 "three FMUs, fmpy.ssp": "three FMUs, master, zero first inputs"}
 
 
 def make_docs(outdir=DOCS_DIR, inrun_fmu=systems.INRUN_FMU, muscle_fmu=systems.MUSCLE_FMU,
@@ -113,10 +125,11 @@ def make_docs(outdir=DOCS_DIR, inrun_fmu=systems.INRUN_FMU, muscle_fmu=systems.M
     with tempfile.TemporaryDirectory(prefix="skijump_docs_") as tmp:
         _muscle(numbers, rigid, fmus, outdir, Path(tmp))
         runs = pd_fmu_runs(fmus, Path(tmp), rigid)
-    reference = runs["master, Jacobi"]
-    numbers["pd_fmu"] = {label: {**excursions(res), "max_angle_gap_vs_master_jacobi": max_angle_gap(res, reference)}
+    numbers["pd_fmu"] = {label: {**event_excursions(res, systems.RELEASE_POSTURE), "end_time": float(res["time"][-1]),
+                                 "compared_with": COMPARED_WITH.get(label, "master, Jacobi"),
+                                 "max_angle_gap": max_angle_gap(res, runs[COMPARED_WITH.get(label, "master, Jacobi")])}
                          for label, res in runs.items()}
-    shown = ("master, Jacobi", "master, Gauss-Seidel (controller first)", "libcosimpy", "three FMUs, libcosimpy")
+    shown = ("master, Jacobi", "master, Gauss-Seidel (controller first)", "libcosimpy", "fmpy.ssp")
     figures.agreement_figure({k: runs[k] for k in shown}, outdir / "pd_fmu_agreement.png")
     atomic_write_text(outdir / "numbers.json", dumps(numbers))
     return numbers

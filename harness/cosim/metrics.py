@@ -140,6 +140,26 @@ def moment_metrics(res: np.ndarray, columns: Mapping[str, str]) -> dict:
     return out
 
 
+def event_excursions(res: np.ndarray, posture: Mapping[str, float], prefix: str = "inrun.") -> dict:
+    """Largest |angle - posture| (deg) per joint on the straight and within ``EVENT_WINDOW`` after E1 and E2.
+
+    For results of any tool (columns ``<prefix><joint>_angle``, ``<prefix>phase``, ``<prefix>outcome``): E1 and E2
+    are the first rows with ``phase`` >= 1 and >= 2, and rows from the in-run outcome on (frozen) are left out.
+    Returns ``time_E1``, ``time_E2``, ``outcome`` and ``<j>_excursion_straight|_E1|_E2``.
+    """
+    t, phase = np.asarray(res["time"], float), np.asarray(res[f"{prefix}phase"], float)
+    live = np.asarray(res[f"{prefix}outcome"], float) == 0
+    first = {e: float(t[np.argmax(phase >= e)]) if np.any(phase >= e) else math.nan for e in (1, 2)}
+    masks = {"straight": t < first[1] if math.isfinite(first[1]) else np.ones(len(t), bool)}
+    for e, name in ((1, "E1"), (2, "E2")):
+        masks[name] = (t >= first[e]) & (t <= first[e] + EVENT_WINDOW)  # all False if not reached (NaN)
+    out = {"time_E1": first[1], "time_E2": first[2], "outcome": int(res[f"{prefix}outcome"][-1])}
+    for j in JOINTS:
+        dev = np.asarray(res[f"{prefix}{j}_angle"], float) - posture[j]
+        out.update({f"{j}_excursion_{name}": _peak(dev, mask & live) for name, mask in masks.items()})
+    return out
+
+
 def coupling_metrics(res: np.ndarray, rigid: np.ndarray | None = None, contact_length: float | None = None,
                      moment_columns: Mapping[str, str] | None = None) -> dict:
     """Posture, CoP and moment metrics of a coupled run (all angles in deg, relative to the release posture).

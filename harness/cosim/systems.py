@@ -33,6 +33,9 @@ DEFAULT_PARAMETERS: dict = {"c_d": 0.93, "c_f": 0.08, "start_distance": 70.0}
 STOP_TIME = 12.0  # s: beyond every take-off of the default scenario
 #: deg: the release posture of the in-run FMU's defaults (its ``<joint>_angle_start``)
 RELEASE_POSTURE = {"ankle": 50.0, "knee": 77.0, "hip": 32.0}
+#: the C controller's parameters in the shipped structure files: angles integrated from the rates, because libcosim
+#: and fmpy.ssp feed the controller 0 deg before their first exchange (docs/coupling.md)
+SHIPPED_CONTROLLER_PARAMETERS = {"angle_source": 1}
 #: the C controller's status log categories: every refused call is reported, not every call (logCalls)
 PD_LOG_CATEGORIES = ("logStatusWarning", "logStatusDiscard", "logStatusError", "logStatusFatal")
 

@@ -13,7 +13,11 @@
                 <InitialValue variable="moment_mode"><Integer value="1"/></InitialValue>
             </InitialValues>
         </Simulator>
-        <Simulator name="controller" source="../../../../dist/pd_controller.fmu" stepSize="0.001"/>
+        <Simulator name="controller" source="../../../../dist/pd_controller.fmu" stepSize="0.001">
+            <InitialValues>
+                <InitialValue variable="angle_source"><Integer value="1"/></InitialValue>
+            </InitialValues>
+        </Simulator>
     </Simulators>
     <Connections>
         <VariableConnection>
