@@ -84,6 +84,29 @@ def fmu_build(tmp_path_factory) -> dict[str, Path]:
 
 
 @pytest.fixture(scope="session")
+def muscle_fmu(tmp_path_factory) -> Path:
+    """The muscle torque FMU, built by ``build_muscle_fmu.py`` into a temporary directory."""
+    out = tmp_path_factory.mktemp("muscle_dist")
+    proc = subprocess.run([sys.executable, str(ROOT / "build_muscle_fmu.py"), "--out-dir", str(out)],
+                          capture_output=True, text=True, env=build_env(), cwd=out, check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out / "muscle_torque.fmu"
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(tmp_path_factory) -> Path:
+    """The native C PID controller FMU, built by ``fmu_src/pd_controller/build.py`` (skipped without a C
+    compiler)."""
+    out = tmp_path_factory.mktemp("controller_dist")
+    proc = subprocess.run([sys.executable, str(ROOT / "fmu_src" / "pd_controller" / "build.py"), "--out-dir",
+                           str(out)], capture_output=True, text=True, env=build_env(), cwd=out, check=False)
+    if proc.returncode != 0 and "compiler" in proc.stderr:
+        pytest.skip(f"the C controller FMU cannot be built here: {proc.stderr.strip()}")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return out / "pd_controller.fmu"
+
+
+@pytest.fixture(scope="session")
 def fmu(fmu_build) -> str:
     """Path of the built FMU."""
     return str(fmu_build["fmu"])
@@ -314,3 +337,32 @@ def run_importer(tool: str, fmu: str, parameters=None, inputs=None, stop=9.0, st
     result = json.loads(lines[-1]) if lines else {}
     result.update(returncode=proc.returncode, stderr=proc.stderr, stdout=proc.stdout, finished=finished(proc))
     return result
+
+
+# --- co-simulation helpers (tests/test_coupling_*.py) -------------------------------------------------------
+def cosim_env() -> dict[str, str]:
+    """Environment for ``python -m harness.cosim`` children: this checkout first on the path, no bytecode."""
+    return {**build_env(), "MPLBACKEND": "Agg",
+            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+def run_cosim(args, cwd, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``python -m harness.cosim ARGS`` in a child process (libcosim may abort a process on FMU errors)."""
+    return subprocess.run([sys.executable, "-m", "harness.cosim", *map(str, args)], capture_output=True, text=True,
+                          env=cosim_env(), cwd=cwd, timeout=timeout, check=False)
+
+
+def compare_runs(tool: np.ndarray, master: np.ndarray, moment: str = "muscle.{j}_moment") -> dict[str, float]:
+    """Max |tool - master| of the joint angles (deg, ``inrun.<j>_angle``) and of the moment columns ``moment``
+    (N.m) over the communication points both have (times to 1 ns)."""
+    t_tool, t_master = np.round(tool["time"], 9), np.round(master["time"], 9)
+    times = np.intersect1d(t_tool, t_master)
+    assert len(times) > 1000
+    it, im = np.searchsorted(t_tool, times), np.searchsorted(t_master, times)
+    gaps = {"angle": 0.0, "moment": 0.0}
+    for j in ("ankle", "knee", "hip"):
+        gaps["angle"] = max(gaps["angle"], float(np.max(np.abs(tool[f"inrun.{j}_angle"][it]
+                                                               - master[f"inrun.{j}_angle"][im]))))
+        column = moment.format(j=j)
+        gaps["moment"] = max(gaps["moment"], float(np.max(np.abs(tool[column][it] - master[column][im]))))
+    return gaps

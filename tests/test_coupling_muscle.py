@@ -1,19 +1,19 @@
 """The muscle FMU, the in-run + muscle system in our master, and the same system in libcosimpy and fmpy.ssp.
 
-Built FMUs: the in-run FMU from the session fixture ``fmu`` (conftest), the muscle FMU here, both in pytest
-temporary directories. Scenario: the paper's K120 HRS case. Angles in deg, moments in N.m.
+Built FMUs: the session fixtures ``fmu`` (in-run) and ``muscle_fmu`` (conftest), in pytest temporary directories.
+Scenario: the paper's K120 HRS case. Angles in deg, moments in N.m.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import compare_runs, cosim_env, run_cosim
 
 from harness import cosim as cp
 from harness.controllers import JOINTS
@@ -28,20 +28,6 @@ TOOL_TOLERANCE = {"angle": 1e-9, "moment": 1e-7}
 HELD_ON_STRAIGHT = 3.0  # deg: largest excursion of any joint on the first straight
 LOST = 5.0  # deg: the posture is lost when a joint is this far from the release posture
 LOST_WITHIN = 0.3  # s after E1
-
-
-def env() -> dict:
-    return {**os.environ, "PYTHONDONTWRITEBYTECODE": "1", "MPLBACKEND": "Agg",
-            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
-
-
-@pytest.fixture(scope="module")
-def muscle_fmu(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("muscle_dist")
-    proc = subprocess.run([sys.executable, str(ROOT / "build_muscle_fmu.py"), "--out-dir", str(out)],
-                          capture_output=True, text=True, env=env(), cwd=out, check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out / "muscle_torque.fmu"
 
 
 def test_muscle_fmu_passes_validate_fmu(muscle_fmu):
@@ -197,38 +183,15 @@ def test_shipped_structures_are_current(rigid):
         assert structure.ssd_file.read_text(encoding="utf-8") == tools.ssd_structure(structure)
 
 
-def _compare(tool: np.ndarray, master: np.ndarray, moment: str = "muscle.{j}_moment") -> dict[str, float]:
-    """Max |tool - master| over shared times, per quantity kind (both with ``inrun.`` columns)."""
-    times = np.intersect1d(np.round(tool["time"], 9), np.round(master["time"], 9))
-    assert len(times) > 1000
-    it = np.searchsorted(np.round(tool["time"], 9), times)
-    im = np.searchsorted(np.round(master["time"], 9), times)
-    gaps = {"angle": 0.0, "moment": 0.0}
-    for j in JOINTS:
-        gaps["angle"] = max(gaps["angle"], float(np.max(np.abs(tool[f"inrun.{j}_angle"][it]
-                                                               - master[f"inrun.{j}_angle"][im]))))
-        column = moment.format(j=j)
-        gaps["moment"] = max(gaps["moment"], float(np.max(np.abs(tool[column][it] - master[column][im]))))
-    return gaps
-
-
-def run_tool_in_child(what: str, system: str, stop: float, out: Path, fmus: dict) -> subprocess.CompletedProcess:
-    """``python -m harness.cosim osp|ssp --system SYSTEM`` in a child process (libcosim may abort a process)."""
-    return subprocess.run([sys.executable, "-m", "harness.cosim", what, "--system", system, "--stop", repr(stop),
-                           "--out", str(out), "--inrun-fmu", str(fmus["inrun"]),
-                           "--muscle-fmu", str(fmus.get("muscle", "none")),
-                           "--pd-fmu", str(fmus.get("controller", "none"))],
-                          capture_output=True, text=True, env=env(), cwd=out.parent, timeout=600, check=False)
-
-
 def test_libcosimpy_matches_our_master(muscle_run, fmu, muscle_fmu, e1, tmp_path):
     """The shipped OspSystemStructure.xml (FMU sources pointed at the built FMUs) in libcosimpy, child process."""
     pytest.importorskip("libcosimpy")
     stop = float(muscle_run.result["time"][-1])
-    proc = run_tool_in_child("osp", "muscle", stop, tmp_path / "osp", {"inrun": fmu, "muscle": muscle_fmu})
+    proc = run_cosim(["osp", "--system", "muscle", "--stop", repr(stop), "--out", str(tmp_path / "osp"),
+                      "--inrun-fmu", str(fmu), "--muscle-fmu", str(muscle_fmu)], tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
     tool = cp.read_csv(tmp_path / "osp" / "result.csv")
-    gaps = _compare(tool, prefixed(muscle_run.result))
+    gaps = compare_runs(tool, prefixed(muscle_run.result))
     print("libcosimpy vs master:", gaps)
     for kind, tol in TOOL_TOLERANCE.items():
         assert gaps[kind] <= tol, (kind, gaps[kind])
@@ -242,7 +205,7 @@ def test_ssp_matches_our_master(muscle_run, fmu, muscle_fmu, rigid, e1, tmp_path
     tool = tools.run_ssp(ssp, stop)
     same = cp.muscle_system(fmu, muscle_fmu, rigid=rigid, muscle_parameters={"angle_source": 1},
                             zero_first_inputs=True, collapse_limit=None).run(stop)
-    gaps = _compare(tool, prefixed(same.result))
+    gaps = compare_runs(tool, prefixed(same.result))
     print("fmpy.ssp vs master (same first step):", gaps)
     for kind, tol in TOOL_TOLERANCE.items():
         assert gaps[kind] <= tol, (kind, gaps[kind])
@@ -290,7 +253,7 @@ def test_muscle_fmu_runs_its_bundled_package(muscle_fmu, tmp_path):
     """In a fresh process (nothing imported from the source tree) the FMU imports the copy in its resources/:
     the in-process tests above share sys.modules with the source tree and could not tell."""
     proc = subprocess.run([sys.executable, "-c", BUNDLE_DRIVER, str(muscle_fmu)], capture_output=True, text=True,
-                          env={k: v for k, v in env().items() if k != "PYTHONPATH"}, cwd=tmp_path, timeout=120,
+                          env={k: v for k, v in cosim_env().items() if k != "PYTHONPATH"}, cwd=tmp_path, timeout=120,
                           check=False)
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     assert lines, proc.stdout + proc.stderr

@@ -177,8 +177,9 @@ def test_model_description_is_the_table(pd_md):
     variables = pd_md.modelVariables
     assert [v.name for v in variables] == [v.name for v in pdc.VARIABLES]
     for vr, (v, row) in enumerate(zip(variables, pdc.VARIABLES, strict=True)):
-        assert (v.valueReference, v.type, v.causality, v.variability, v.unit) == (
-            vr, "Real", row.causality, row.variability, row.unit)
+        assert (v.valueReference, v.type, v.causality, v.variability) == (vr, row.kind, row.causality,
+                                                                           row.variability)
+        assert v.unit == (row.unit if row.kind == "Real" else None)
         assert (None if v.start is None else float(v.start)) == row.start
         assert (None if v.min is None else float(v.min)) == row.min
         assert (None if v.max is None else float(v.max)) == row.max
@@ -201,7 +202,7 @@ def test_model_description_is_the_table(pd_md):
     assert set(initial) == set(outputs)
     for j in JOINTS:
         assert {d.name for d in initial[f"{j}_moment"].dependencies} == {
-            "kp", "kd", f"{j}_target", f"{j}_bias", f"{j}_angle", f"{j}_rate"}
+            "kp", "kd", f"{j}_target", f"{j}_bias", f"{j}_angle", f"{j}_rate", "angle_source"}
 
 
 def test_fmu_contents_and_generated_header(pd_fmu, pd_md):
@@ -309,6 +310,48 @@ def test_simulate_fmu_gives_the_pid_law(pd_fmu):
     np.testing.assert_allclose(gap, b["ankle"] * H * t / 2, atol=1e-9)
 
 
+def test_angle_source_one_integrates_the_rates_from_the_targets(make_pd):
+    """angle_source = 1: the law uses E_j = target_j + sum of rate_j h (the rate held over each step) and ignores
+    the angle inputs, so angle inputs of 0 (a host's first exchange) do not kick the moments."""
+    s = make_pd("rates")
+    assert s.initialize({**PARAMS, "angle_source": 1}) == 0
+    assert s.get("angle_source") == 1
+    targets = {j: TABLE[f"{j}_target"].start for j in JOINTS} | {"ankle": PARAMS["ankle_target"]}
+    bias = {j: PARAMS.get(f"{j}_bias", TABLE[f"{j}_bias"].start) for j in JOINTS}
+    for j in JOINTS:  # at rest, any angle input: the bias alone
+        s.set(**{f"{j}_angle": 0.0, f"{j}_rate": 0.0})
+        assert s.get(f"{j}_moment") == pytest.approx(bias[j], abs=1e-12)
+    estimate = dict(targets)
+    integral = dict.fromkeys(JOINTS, 0.0)
+    for k in range(40):
+        inputs = wiggle(k)
+        s.fmu.setReal([VR[name] for name in INPUTS], [0.0] * 3 + inputs[3:])  # angles 0: ignored
+        for i, j in enumerate(JOINTS):
+            rate = inputs[3 + i]
+            expected = (bias[j] + PARAMS["kp"] * (targets[j] - estimate[j]) + PARAMS["ki"] * integral[j]
+                        - PARAMS["kd"] * rate)
+            assert s.get(f"{j}_moment") == pytest.approx(expected, rel=1e-12, abs=1e-9), (k, j)
+            integral[j] += (targets[j] - estimate[j]) * H
+            estimate[j] += rate * H
+        assert s.do_step(H) == 0
+    for j in JOINTS:
+        assert s.get(f"{j}_angle_estimate") == pytest.approx(estimate[j], rel=1e-12)
+        assert s.get(f"{j}_error_integral") == pytest.approx(integral[j], rel=1e-12, abs=1e-15)
+
+
+def test_integer_and_real_access_are_kept_apart(make_pd):
+    s = make_pd()
+    assert s.initialize() == 0
+    vr = (ctypes.c_uint * 1)(VR["angle_source"])
+    assert raw(s, "fmi2GetReal", vr, ctypes.c_size_t(1), (ctypes.c_double * 1)()) == FMI_ERROR
+    assert "angle_source is an Integer variable" in last_error(s)
+    assert raw(s, "fmi2GetInteger", (ctypes.c_uint * 1)(VR["kp"]), ctypes.c_size_t(1),
+               (ctypes.c_int * 1)()) == FMI_ERROR
+    assert "kp is a Real variable" in last_error(s)
+    assert raw(s, "fmi2SetInteger", vr, ctypes.c_size_t(1), (ctypes.c_int * 1)(0)) == FMI_ERROR  # fixed, running
+    assert "fixed parameter" in last_error(s)
+
+
 # --- FMU state -----------------------------------------------------------------------------------------------------
 def test_get_set_and_serialized_state_restore_bitwise(make_pd):
     s = make_pd("saver")
@@ -347,8 +390,9 @@ def test_reset_equals_a_fresh_instance(make_pd):
     # After the reset every parameter and input is back at its start value, the integrals at 0.
     used.fmu.setupExperiment(startTime=0.0)
     used.fmu.enterInitializationMode()
-    starts = [0.0 if v.start is None else v.start for v in pdc.VARIABLES if v.causality != "output"]
-    assert used.fmu.getReal([VR[v.name] for v in pdc.VARIABLES if v.causality != "output"]) == starts
+    reals = [v for v in pdc.VARIABLES if v.causality != "output" and v.kind == "Real"]
+    assert used.fmu.getReal([VR[v.name] for v in reals]) == [0.0 if v.start is None else v.start for v in reals]
+    assert used.fmu.getInteger([VR["angle_source"]]) == [TABLE["angle_source"].start]
     assert used.fmu.dll.fmi2ExitInitializationMode(used.fmu.component) == 0
     assert fresh.initialize() == 0
     assert all(same_bits(x, y) for x, y in zip(drive(used, 0, 40), drive(fresh, 0, 40), strict=True))
@@ -404,6 +448,7 @@ def test_deserialize_refuses_foreign_or_damaged_bytes(make_pd):
     ("ankle_target", 360.5, "360.5", "[0, 360] deg"),
     ("hip_target", -0.25, "-0.25", "[0, 360] deg"),
     ("knee_bias", -math.inf, "-inf", "(-inf, +inf) N.m"),
+    ("angle_source", 2, "2", "[0, 1] 1"),
 ])
 def test_invalid_parameter_refused_at_exit_initialization(make_pd, name, value, text, valid):
     s = make_pd()

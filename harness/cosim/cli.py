@@ -86,7 +86,9 @@ def master_system(args, rigid):
     if args.what == "muscle":
         return systems.muscle_system(args.inrun_fmu, args.muscle_fmu, step=args.step, ordering=args.ordering,
                                      rigid=rigid)
+    # the controller parameters of the shipped structure files, so that the three hosts run one system
     return systems.pd_fmu_system(args.inrun_fmu, args.pd_fmu, step=args.step, ordering=args.ordering, rigid=rigid,
+                                 controller_parameters=systems.SHIPPED_CONTROLLER_PARAMETERS,
                                  muscle_fmu=args.muscle_fmu if args.what == "three" else None)
 
 

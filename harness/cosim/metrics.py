@@ -147,7 +147,8 @@ def event_excursions(res: np.ndarray, posture: Mapping[str, float], prefix: str 
     are the first rows with ``phase`` >= 1 and >= 2, and rows from the in-run outcome on (frozen) are left out.
     Returns ``time_E1``, ``time_E2``, ``outcome`` and ``<j>_excursion_straight|_E1|_E2``.
     """
-    t, phase = np.asarray(res["time"], float), np.asarray(res[f"{prefix}phase"], float)
+    t = np.round(np.asarray(res["time"], float), 9)  # to 1 ns: fmpy.ssp accumulates its time, k h + round-off
+    phase = np.asarray(res[f"{prefix}phase"], float)
     live = np.asarray(res[f"{prefix}outcome"], float) == 0
     first = {e: float(t[np.argmax(phase >= e)]) if np.any(phase >= e) else math.nan for e in (1, 2)}
     masks = {"straight": t < first[1] if math.isfinite(first[1]) else np.ones(len(t), bool)}

@@ -141,12 +141,13 @@ def osp_structure(structure: Structure, values: Mapping[str, Mapping], step: flo
 """
 
 
-def osp_with_sources(structure: Structure, out_dir: Path, fmus: Mapping[str, Path]) -> Path:
-    """A copy of the shipped OSP file in ``out_dir`` whose sources are ``fmus`` (component -> ``.fmu``).
+def osp_with_sources(structure: Structure, out_dir: Path, fmus: Mapping[str, Path], text: str | None = None) -> Path:
+    """A copy of the shipped OSP file (or of ``text``, an :func:`osp_structure`) in ``out_dir`` whose sources are
+    ``fmus`` (component -> ``.fmu``).
 
     For the in-run component give the normal FMU: its integers variant next to it is used.
     """
-    text = structure.osp_file.read_text(encoding="utf-8")
+    text = structure.osp_file.read_text(encoding="utf-8") if text is None else text
     for comp, path in fmus.items():
         path = Path(path).resolve()
         if comp == "inrun":
