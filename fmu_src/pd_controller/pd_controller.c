@@ -38,7 +38,7 @@
  *    56   4  state-machine state
  *    60   4  number of variables N
  *    64   8  time (s), IEEE 754 binary64
- *    72  8N  the variables by value reference, binary64
+ *    72  8N  the variables by value reference, binary64 (the Integer angle_source too)
  *  72+8N  8  FNV-1a 64-bit checksum of all bytes before it
  * fmi2DeSerializeFMUstate refuses (fmi2Error, nothing changed) a string with another magic, version, size,
  * checksum, GUID or N.

@@ -153,5 +153,5 @@ def muscle_detail(res: np.ndarray, rigid: np.ndarray, path) -> Path:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7, ncol=3)
     axes[2].set_xlim(e1 - 0.2, float(t[-1]))
-    axes[0].set_title("constant-activation muscles around E1: yielding, then collapse")
+    axes[0].set_title("constant-activation muscles around E1: yielding, then the range-of-motion limits")
     return _save(fig, path)

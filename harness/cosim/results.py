@@ -21,9 +21,10 @@ def read_csv(path) -> np.ndarray:
 
 def prefixed(res: np.ndarray, main: str = "inrun") -> np.ndarray:
     """Our master's result with the main FMU's plain column names as ``main.name``, like the other tools' results."""
-    names = [n if n == "time" or "." in n else f"{main}.{n}" for n in res.dtype.names]
-    out = res.copy()
-    out.dtype.names = names
+    renamed = {n: n if n == "time" or "." in n else f"{main}.{n}" for n in res.dtype.names}
+    out = np.empty(res.shape, dtype=[(renamed[n], res.dtype[n]) for n in res.dtype.names])  # a new dtype, not shared
+    for old, new in renamed.items():
+        out[new] = res[old]
     return out
 
 
