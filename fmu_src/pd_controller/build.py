@@ -178,36 +178,8 @@ def _initial_is_exact(var: Variable) -> bool:
     return var.causality == "parameter" or (var.variability == "constant")
 
 
-def model_description(variables: Sequence[Variable], model_identifier: str, description: str, guid: str,
-                      capabilities: Mapping[str, object], *, units: Mapping[str, tuple[dict[str, int], float]] = UNITS,
-                      model_name: str | None = None, version: str = VERSION,
-                      author: str = "skijump_inrun developers", license: str = "MIT",
-                      generation_tool: str = "skijump_inrun fmu_src/pd_controller/build.py",
-                      default_experiment: Mapping[str, float] | None = None,
-                      log_categories: Sequence[tuple[str, str]] = (),
-                      output_dependencies: Mapping[str, Sequence[tuple[str, str]]] | None = None,
-                      initial_dependencies: Mapping[str, Sequence[str]] | None = None,
-                      source_files: Sequence[str] = ()) -> bytes:
-    """The ``modelDescription.xml`` of an FMI 2.0 Co-Simulation FMU, from a variable table.
-
-    Args:
-        variables: the table; value reference = row index, ScalarVariable index = row index + 1.
-        model_identifier, description, guid: as in FMI (``guid`` in braces, e.g. ``{...}``).
-        capabilities: ``<CoSimulation>`` attributes (booleans written as ``true``/``false``).
-        units: unit name -> (base-unit exponents, factor); every used unit must be here.
-        default_experiment: ``startTime``, ``stopTime``, ``stepSize``, ``tolerance`` (any subset), or None.
-        log_categories: ``(name, description)`` pairs for ``<LogCategories>``.
-        output_dependencies: output name -> ``(known, kind)`` pairs (``kind`` one of FMI's dependenciesKind);
-            outputs not listed get no ``dependencies`` attribute (i.e. they may depend on every known).
-        initial_dependencies: initial unknown name -> names of knowns (inputs, parameters); not listed: all.
-        source_files: C files in ``sources/`` for ``<SourceFiles>``.
-
-    Raises:
-        ValueError: inconsistent table (duplicate names, unknown unit, start outside [min, max], bad dependency).
-    """
+def _check_table(variables: Sequence[Variable], units: Mapping) -> None:
     names = [v.name for v in variables]
-    index = {v.name: i + 1 for i, v in enumerate(variables)}
-    by_name = {v.name: v for v in variables}
     if len(set(names)) != len(names):
         raise ValueError(f"duplicate variable names in {names}")
     for v in variables:
@@ -218,52 +190,37 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
         if v.causality in ("parameter", "input") and v.start is None:
             raise ValueError(f"{v.name}: a {v.causality} needs a start value")
 
-    root = ET.Element("fmiModelDescription", {
-        "fmiVersion": "2.0", "modelName": model_name or model_identifier, "guid": guid, "description": description,
-        "author": author, "version": version, "license": license, "generationTool": generation_tool,
-        "variableNamingConvention": "flat",
-    })
-    cosim = ET.SubElement(root, "CoSimulation", {"modelIdentifier": model_identifier})
-    for key, value in capabilities.items():
-        cosim.set(key, _fmt(value))
-    if source_files:
-        files = ET.SubElement(cosim, "SourceFiles")
-        for name in source_files:
-            ET.SubElement(files, "File", {"name": name})
 
-    used_units = sorted({v.unit for v in variables if v.kind == "Real"})
+def _unit_definitions(root, variables: Sequence[Variable], units: Mapping) -> None:
     unit_definitions = ET.SubElement(root, "UnitDefinitions")
-    for name in used_units:
+    for name in sorted({v.unit for v in variables if v.kind == "Real"}):
         exponents, factor = units[name]
         unit = ET.SubElement(unit_definitions, "Unit", {"name": name})
         base = ET.SubElement(unit, "BaseUnit", {k: str(e) for k, e in exponents.items()})
         if factor != 1.0:
             base.set("factor", repr(factor))
 
-    if log_categories:
-        categories = ET.SubElement(root, "LogCategories")
-        for name, text in log_categories:
-            ET.SubElement(categories, "Category", {"name": name, "description": text})
-    if default_experiment:
-        ET.SubElement(root, "DefaultExperiment", {k: _fmt(float(v)) for k, v in default_experiment.items()})
 
-    model_variables = ET.SubElement(root, "ModelVariables")
-    for vr, v in enumerate(variables):
-        scalar = ET.SubElement(model_variables, "ScalarVariable", {
-            "name": v.name, "valueReference": str(vr), "description": v.description, "causality": v.causality,
-            "variability": v.variability,
-        })
-        typed = ET.SubElement(scalar, v.kind)
-        if v.kind == "Real":
-            typed.set("unit", v.unit)
-        if v.kind in ("Real", "Integer"):
-            if v.min is not None:
-                typed.set("min", _fmt(float(v.min) if v.kind == "Real" else int(v.min)))
-            if v.max is not None:
-                typed.set("max", _fmt(float(v.max) if v.kind == "Real" else int(v.max)))
-        if v.start is not None:
-            start = float(v.start) if v.kind == "Real" else bool(v.start) if v.kind == "Boolean" else int(v.start)
-            typed.set("start", _fmt(start))
+def _scalar_variable(parent, vr: int, v: Variable) -> None:
+    scalar = ET.SubElement(parent, "ScalarVariable", {
+        "name": v.name, "valueReference": str(vr), "description": v.description, "causality": v.causality,
+        "variability": v.variability,
+    })
+    typed = ET.SubElement(scalar, v.kind)
+    if v.kind == "Real":
+        typed.set("unit", v.unit)
+    number = float if v.kind == "Real" else int
+    for key, bound in (("min", v.min), ("max", v.max)):
+        if v.kind in ("Real", "Integer") and bound is not None:
+            typed.set(key, _fmt(number(bound)))
+    if v.start is not None:
+        typed.set("start", _fmt(bool(v.start) if v.kind == "Boolean" else number(v.start)))
+
+
+def _model_structure(root, variables: Sequence[Variable], output_dependencies, initial_dependencies) -> None:
+    """``<ModelStructure>``: outputs and initial unknowns, with their dependencies where given."""
+    index = {v.name: i + 1 for i, v in enumerate(variables)}
+    by_name = {v.name: v for v in variables}
 
     def dependency_list(unknown: str, knowns: Sequence[str], allowed) -> list[int]:
         for known in knowns:
@@ -291,6 +248,59 @@ def model_description(variables: Sequence[Variable], model_identifier: str, desc
                 deps = dependency_list(v.name, initial_dependencies[v.name],
                                        lambda u: u.causality == "input" or _initial_is_exact(u))
                 unknown.set("dependencies", " ".join(map(str, deps)))
+
+
+def model_description(variables: Sequence[Variable], model_identifier: str, description: str, guid: str,
+                      capabilities: Mapping[str, object], *, units: Mapping[str, tuple[dict[str, int], float]] = UNITS,
+                      model_name: str | None = None, version: str = VERSION,
+                      author: str = "skijump_inrun developers", license: str = "MIT",
+                      generation_tool: str = "skijump_inrun fmu_src/pd_controller/build.py",
+                      default_experiment: Mapping[str, float] | None = None,
+                      log_categories: Sequence[tuple[str, str]] = (),
+                      output_dependencies: Mapping[str, Sequence[tuple[str, str]]] | None = None,
+                      initial_dependencies: Mapping[str, Sequence[str]] | None = None,
+                      source_files: Sequence[str] = ()) -> bytes:
+    """The ``modelDescription.xml`` of an FMI 2.0 Co-Simulation FMU, from a variable table.
+
+    Args:
+        variables: the table; value reference = row index, ScalarVariable index = row index + 1.
+        model_identifier, description, guid: as in FMI (``guid`` in braces, e.g. ``{...}``).
+        capabilities: ``<CoSimulation>`` attributes (booleans written as ``true``/``false``).
+        units: unit name -> (base-unit exponents, factor); every used unit must be here.
+        default_experiment: ``startTime``, ``stopTime``, ``stepSize``, ``tolerance`` (any subset), or None.
+        log_categories: ``(name, description)`` pairs for ``<LogCategories>``.
+        output_dependencies: output name -> ``(known, kind)`` pairs (``kind`` one of FMI's dependenciesKind);
+            outputs not listed get no ``dependencies`` attribute (i.e. they may depend on every known).
+        initial_dependencies: initial unknown name -> names of knowns (inputs, parameters); not listed: all.
+        source_files: C files in ``sources/`` for ``<SourceFiles>``.
+
+    Raises:
+        ValueError: inconsistent table (duplicate names, unknown unit, start outside [min, max], bad dependency).
+    """
+    _check_table(variables, units)
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model_name or model_identifier, "guid": guid, "description": description,
+        "author": author, "version": version, "license": license, "generationTool": generation_tool,
+        "variableNamingConvention": "flat",
+    })
+    cosim = ET.SubElement(root, "CoSimulation", {"modelIdentifier": model_identifier})
+    for key, value in capabilities.items():
+        cosim.set(key, _fmt(value))
+    if source_files:
+        files = ET.SubElement(cosim, "SourceFiles")
+        for name in source_files:
+            ET.SubElement(files, "File", {"name": name})
+    _unit_definitions(root, variables, units)
+    if log_categories:
+        categories = ET.SubElement(root, "LogCategories")
+        for name, text in log_categories:
+            ET.SubElement(categories, "Category", {"name": name, "description": text})
+    if default_experiment:
+        ET.SubElement(root, "DefaultExperiment", {k: _fmt(float(v)) for k, v in default_experiment.items()})
+    model_variables = ET.SubElement(root, "ModelVariables")
+    for vr, v in enumerate(variables):
+        _scalar_variable(model_variables, vr, v)
+    _model_structure(root, variables, output_dependencies, initial_dependencies)
     pretty = minidom.parseString(ET.tostring(root, encoding="UTF-8")).toprettyxml(indent="  ", encoding="UTF-8")
     return b"\n".join(line for line in pretty.splitlines() if line.strip()) + b"\n"
 

@@ -21,6 +21,7 @@ import numpy as np
 from harness.controllers import JOINTS, Controller, ZeroController
 from harness.cosim.component import FmuComponent
 from harness.cosim.master import CoSimulation, CouplingResult
+from skijump_fmu.muscle import MuscleModel, MuscleParameters
 
 ROOT = Path(__file__).absolute().parents[2]
 DIST = ROOT / "dist"
@@ -89,9 +90,7 @@ def equilibrium_excitations(rigid: np.ndarray, muscle_parameters: Mapping | None
 
     ``muscle_parameters``: muscle FMU parameter overrides (flat names), as given to the muscle FMU.
     """
-    from skijump_fmu import muscle as sm  # the pure model; the FMU runs its own bundled copy
-
-    model = sm.MuscleModel(sm.MuscleParameters.from_flat(dict(muscle_parameters or {})))
+    model = MuscleModel(MuscleParameters.from_flat(dict(muscle_parameters or {})))  # the FMU runs its own copy
     activation = model.equilibrium_activation([float(rigid[f"{j}_moment"][0]) for j in JOINTS],
                                               [float(rigid[f"{j}_angle"][0]) for j in JOINTS])
     return {f"{j}_excitation": float(x) for j, x in zip(JOINTS, activation, strict=True)}
