@@ -130,6 +130,8 @@ def make_docs(outdir=DOCS_DIR, inrun_fmu=systems.INRUN_FMU, muscle_fmu=systems.M
                                  "max_angle_gap": max_angle_gap(res, runs[COMPARED_WITH.get(label, "master, Jacobi")])}
                          for label, res in runs.items()}
     shown = ("master, Jacobi", "master, Gauss-Seidel (controller first)", "libcosimpy", "fmpy.ssp")
-    figures.agreement_figure({k: runs[k] for k in shown}, outdir / "pd_fmu_agreement.png")
+    compared = {label: (COMPARED_WITH.get(label, "master, Jacobi"), runs[COMPARED_WITH.get(label, "master, Jacobi")])
+                for label in shown[1:]}
+    figures.agreement_figure({k: runs[k] for k in shown}, compared, outdir / "pd_fmu_agreement.png")
     atomic_write_text(outdir / "numbers.json", dumps(numbers))
     return numbers

@@ -101,30 +101,37 @@ def tool_figure(master: np.ndarray, tool: np.ndarray, label: str, path) -> Path:
     return _save(fig, path)
 
 
-def agreement_figure(runs: Mapping[str, np.ndarray], path, moment: str = "controller.{j}_moment",
-                     title: str = "in-run FMU + C PID controller FMU") -> Path:
-    """Ankle, knee and hip angles (deg) and moments (N.m) of several runs of one system, one column per joint,
-    and each run's difference from the first (log scale). ``runs``: label -> result with columns
-    ``inrun.<j>_angle`` and ``moment.format(j=...)``."""
+def agreement_figure(runs: Mapping[str, np.ndarray], references: Mapping[str, tuple[str, np.ndarray]], path,
+                     moment: str = "controller.{j}_moment", title: str = "in-run FMU + C PID controller FMU") -> Path:
+    """Ankle, knee and hip angles (deg) and moments (N.m) of several runs of one system, one column per joint, and
+    each compared run's difference from its reference (log scale).
+
+    Args:
+        runs: label -> result (columns ``inrun.<j>_angle`` and ``moment.format(j=...)``); the first drawn widest.
+        references: label of a run -> (label of its reference, the reference's result), for the difference row.
+    """
     plt = _pyplot()
     fig, axes = plt.subplots(3, 3, figsize=(12, 8), sharex=True)
-    (ref_label, ref), styles = next(iter(runs.items())), ("-", "--", ":", "-.")
+    styles = dict(zip(runs, zip(("C0", "C1", "C2", "C3", "C4"), ("-", "--", ":", "-."), strict=False), strict=False))
     for col, j in enumerate(JOINTS):
-        for (label, res), ls in zip(runs.items(), styles * 2, strict=False):
-            lw = 2.5 if label == ref_label else 1.0
-            axes[0, col].plot(res["time"], res[f"inrun.{j}_angle"], ls=ls, lw=lw, label=label)
-            axes[1, col].plot(res["time"], res[moment.format(j=j)], ls=ls, lw=lw, label=label)
-            if label != ref_label:
+        for i, (label, res) in enumerate(runs.items()):
+            colour, ls = styles[label]
+            lw = 2.5 if i == 0 else 1.0
+            axes[0, col].plot(res["time"], res[f"inrun.{j}_angle"], colour, ls=ls, lw=lw, label=label)
+            axes[1, col].plot(res["time"], res[moment.format(j=j)], colour, ls=ls, lw=lw, label=label)
+            if label in references:
+                ref_label, ref = references[label]
                 gap = np.abs(res[f"inrun.{j}_angle"] - np.interp(res["time"], ref["time"], ref[f"inrun.{j}_angle"]))
-                axes[2, col].semilogy(res["time"], np.maximum(gap, 1e-17), ls=ls, lw=0.8, label=label)
+                axes[2, col].semilogy(res["time"], np.maximum(gap, 1e-17), colour, ls=ls, lw=0.8,
+                                      label=f"{label} - {ref_label}")
         axes[0, col].set_title(j)
         axes[2, col].set_xlabel("time (s)")
-    for row, label in enumerate(("angle (deg)", "moment (N.m)", f"|angle - {ref_label}| (deg)")):
+    for row, label in enumerate(("angle (deg)", "moment (N.m)", "|angle difference| (deg)")):
         axes[row, 0].set_ylabel(label)
         for ax in axes[row]:
             ax.grid(alpha=0.3)
     axes[0, 0].legend(fontsize=7)
-    axes[2, 0].legend(fontsize=7)
+    axes[2, 0].legend(fontsize=6)
     fig.suptitle(title)
     return _save(fig, path)
 
