@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from harness.fmu_exit import fmu_library_mapped
+from harness.fmu_exit import exit_now
 
 ROOT = Path(__file__).resolve().parents[1]
 MODEL_IDENTIFIER = "skijump_inrun"
@@ -30,12 +30,11 @@ STATUS = {0: "ok", 1: "warning", 2: "discard", 3: "error", 4: "fatal", 5: "pendi
 # that library's clean-up runs at exit, after the interpreter's finalisation. It sometimes aborts the
 # process there ("corrupted double-linked list", SIGABRT), after every result is delivered (measured here,
 # and seen by the harness's Dask workers). So: child processes are judged by their complete output (see
-# finished()), and this pytest process ends with os._exit once the session is over if such a library is
-# still mapped, so that the session's exit status is pytest's, not the abort's.
+# finished()), and this pytest process ends with harness.fmu_exit.exit_now once the session is over (os._exit
+# if such a library is still mapped), so that the session's exit status is pytest's, not the abort's.
 HEAP_ABORT_MESSAGES = ("corrupted double-linked list", "corrupted unsorted chunks", "double free", "free():",
                        "malloc():")
 _session_status: list[int] = []
-
 
 
 def pytest_sessionfinish(session, exitstatus):
@@ -43,10 +42,8 @@ def pytest_sessionfinish(session, exitstatus):
 
 
 def pytest_unconfigure(config):
-    if _session_status and fmu_library_mapped():
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(_session_status[-1])
+    if _session_status:
+        exit_now(_session_status[-1])  # returns unless an FMU library is mapped
 
 
 def finished(proc: subprocess.CompletedProcess, last_line_prefix: str = "{") -> bool:
@@ -80,10 +77,28 @@ def fmu_build(tmp_path_factory) -> dict[str, Path]:
         "in": out / f"{MODEL_IDENTIFIER}_in.csv",
         "opt": out / f"{MODEL_IDENTIFIER}_ref.opt",
         "stdout": proc.stdout,
+        "stderr": proc.stderr,
     }
     for key in ("fmu", "ref", "in", "opt"):
         assert paths[key].is_file(), f"build_fmu.py did not write {paths[key]}"
     return paths
+
+
+@pytest.fixture(scope="session")
+def muscle_fmu(fmu_build) -> Path:
+    """The muscle torque FMU of the session's build."""
+    path = fmu_build["dir"] / "muscle_torque.fmu"
+    assert path.is_file(), fmu_build["stdout"]
+    return path
+
+
+@pytest.fixture(scope="session")
+def controller_fmu(fmu_build) -> Path:
+    """The native C PID controller FMU of the session's build (skipped without a C compiler)."""
+    path = fmu_build["dir"] / "pd_controller.fmu"
+    if not path.is_file():
+        pytest.skip(f"the C controller FMU was not built here: {fmu_build['stderr'].strip()}")
+    return path
 
 
 @pytest.fixture(scope="session")
@@ -317,3 +332,32 @@ def run_importer(tool: str, fmu: str, parameters=None, inputs=None, stop=9.0, st
     result = json.loads(lines[-1]) if lines else {}
     result.update(returncode=proc.returncode, stderr=proc.stderr, stdout=proc.stdout, finished=finished(proc))
     return result
+
+
+# --- co-simulation helpers (tests/test_coupling_*.py) -------------------------------------------------------
+def cosim_env() -> dict[str, str]:
+    """Environment for ``python -m harness.cosim`` children: this checkout first on the path, no bytecode."""
+    return {**build_env(), "MPLBACKEND": "Agg",
+            "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+
+
+def run_cosim(args, cwd, timeout: float = 600) -> subprocess.CompletedProcess:
+    """``python -m harness.cosim ARGS`` in a child process (libcosim may abort a process on FMU errors)."""
+    return subprocess.run([sys.executable, "-m", "harness.cosim", *map(str, args)], capture_output=True, text=True,
+                          env=cosim_env(), cwd=cwd, timeout=timeout, check=False)
+
+
+def compare_runs(tool: np.ndarray, master: np.ndarray, moment: str = "muscle.{j}_moment") -> dict[str, float]:
+    """Max |tool - master| of the joint angles (deg, ``inrun.<j>_angle``) and of the moment columns ``moment``
+    (N.m) over the communication points both have (times to 1 ns)."""
+    t_tool, t_master = np.round(tool["time"], 9), np.round(master["time"], 9)
+    times = np.intersect1d(t_tool, t_master)
+    assert len(times) > 1000
+    it, im = np.searchsorted(t_tool, times), np.searchsorted(t_master, times)
+    gaps = {"angle": 0.0, "moment": 0.0}
+    for j in ("ankle", "knee", "hip"):
+        gaps["angle"] = max(gaps["angle"], float(np.max(np.abs(tool[f"inrun.{j}_angle"][it]
+                                                               - master[f"inrun.{j}_angle"][im]))))
+        column = moment.format(j=j)
+        gaps["moment"] = max(gaps["moment"], float(np.max(np.abs(tool[column][it] - master[column][im]))))
+    return gaps

@@ -4,6 +4,7 @@ the FMUs and runs the paper's scenario from another directory, finding the FMU b
 from __future__ import annotations
 
 import os
+import shutil
 import site
 import subprocess
 import sys
@@ -41,8 +42,8 @@ def test_one_lookup_order_for_every_fmu(tmp_path, monkeypatch):
     assert order[1] == tmp_path / "dist" / "muscle_torque.fmu"
     assert order[-1] == tmp_path / "data" / "skijump_inrun" / "dist" / "muscle_torque.fmu"
     assert paths.fmu_candidates(path="x.fmu") == [Path("x.fmu")]
-    (tmp_path / "data" / "skijump_inrun" / "dist").mkdir(parents=True)
-    (tmp_path / "data" / "skijump_inrun" / "dist" / "pd_controller.fmu").write_bytes(b"not a zip")
+    (tmp_path / "dist").mkdir()
+    (tmp_path / "dist" / "pd_controller.fmu").write_bytes(b"not a zip")  # ./dist comes before the checkout's
     with pytest.raises(paths.FmuNotFoundError, match="not an FMU"):
         paths.find_fmu(name="pd_controller.fmu")
     with pytest.raises(paths.FmuNotFoundError, match="build-fmu"):
@@ -54,8 +55,12 @@ def installed(tmp_path_factory) -> dict:
     """A fresh venv with a wheel of this checkout installed (not editable); its dependencies are this
     interpreter's (a .pth file), so that nothing but the project itself is installed again."""
     tmp = tmp_path_factory.mktemp("installed")
-    wheels = tmp / "wheels"
-    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(ROOT)],
+    wheels, source = tmp / "wheels", tmp / "source"  # a copy: setuptools writes build/ into the source tree
+    top_level = {".git", ".venv", "dist", "build", "results"}
+    shutil.copytree(ROOT, source, ignore=lambda folder, names: [
+        n for n in names if (Path(folder) == ROOT and n in top_level) or n == "__pycache__" or n.endswith(
+            (".egg-info", "_cache"))])
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", str(wheels), str(source)],
                           capture_output=True, text=True, env=build_env(), cwd=tmp, check=False, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     (wheel,) = wheels.glob("skijump_inrun-*.whl")
