@@ -85,6 +85,25 @@ def rk4_tuple(f, y: tuple, h: float, k1: tuple) -> tuple:
     return tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4))
 
 
+def rk4_slide(accel, y: tuple, h: float, k1: tuple) -> tuple:
+    """:func:`rk4_tuple` for ``y = (s, v, w)`` with ``dy/dt = (v, *accel(s, v))``: the same arithmetic, unrolled.
+
+    ``accel(s, v)`` returns ``(dv/dt, dw/dt)``; ``w`` (an integral, such as dissipated energy) feeds back into
+    nothing, so its intermediate stages are not formed. Bitwise equal to ``rk4_tuple`` on the same ``f``.
+    """
+    s, v, w = y
+    half = 0.5 * h
+    s2, v2 = s + half * k1[0], v + half * k1[1]
+    a2, p2 = accel(s2, v2)
+    s3, v3 = s + half * v2, v + half * a2
+    a3, p3 = accel(s3, v3)
+    s4, v4 = s + h * v3, v + h * a3
+    a4, p4 = accel(s4, v4)
+    sixth = h / 6.0
+    return (s + sixth * (k1[0] + 2.0 * v2 + 2.0 * v3 + v4), v + sixth * (k1[1] + 2.0 * a2 + 2.0 * a3 + a4),
+            w + sixth * (k1[2] + 2.0 * p2 + 2.0 * p3 + p4))
+
+
 def rk4_array(f, y, h: float, k1):
     """One classical RK4 step of ``dy/dt = f(y)`` for a numpy state, given ``k1 = f(y)``."""
     k2 = f(y + 0.5 * h * k1)

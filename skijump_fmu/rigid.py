@@ -64,6 +64,10 @@ class RigidDummy:
         for s, (bx, by), th in zip(body.segments, lay.coms, lay.theta, strict=True):
             lw = s.length * s.width if s.name != "foot" else 0.0
             self.seg.append((s.mass, s.inertia, bx, by, math.cos(th), math.sin(th), lw, s.depth * s.width))
+        # The same per segment for rhs: CoM, axis, area factors, and the CoM's offset from the body's CoM.
+        self._air_segments = tuple((g[2], g[3], g[4], g[5], g[6], g[7], g[2] - self.cx, g[3] - self.cy)
+                                   for g in self.seg)
+        self._weight = self.mass * G  # N
         # Sub-chains above each joint (ankle: leg+thigh+UB; knee: thigh+UB; hip: UB): joint point,
         # mass, CoM offset from the joint and inertia about the joint (foot frame; rigid posture).
         self.points = (lay.ankle, lay.knee, lay.hip, lay.head)  # foot frame (m)
@@ -77,9 +81,62 @@ class RigidDummy:
             self.subchains.append((j + 1, point[0], point[1], m_sub, cx_sub, cy_sub, i_sub))
 
     def rhs(self, config, sigma, v, wind_x, wind_y):
-        """The integrator's right-hand side at toe coordinate ``sigma`` (m) and speed ``v`` (m/s):
-        ``(sigma_dd, dissipated_power, N_f, N_b)`` (m/s^2, W, N, N)."""
-        return self.kinetics(config, sigma, v, wind_x, wind_y, keep_air=False)
+        """The integrator's right-hand side at toe coordinate ``sigma`` (m) and speed ``v`` (m/s), floats:
+        ``(sigma_dd, dissipated_power, N_f, N_b)`` (m/s^2, W, N, N).
+
+        The hot path of every run (four calls per RK4 step): :meth:`kinetics` with ``keep_air=False``,
+        inlined, with its constants hoisted, and otherwise the same operations in the same order, so the
+        same bits (tests/test_core_fast_paths.py holds the two bitwise equal).
+        """
+        xf, yf, tfx, tfy, kf, xb, yb, tbx, tby, kb, sbp, ux, uy, dphi, ddphi = base_pose(self.track, self.L, config,
+                                                                                        sigma)
+        wx, wy = -uy, ux
+        nfx, nfy = -tfy, tfx
+        v2 = v * v
+        dphi2 = dphi * dphi
+        q_area, lift_ratio = self.q_area, self.lift_ratio
+        fax = fay = mair = pair = 0.0
+        for bx, by, ca, sa, lw, dw, ox, oy in self._air_segments:
+            vx = (tfx + dphi * (bx * wx - by * ux)) * v
+            vy = (tfy + dphi * (bx * wy - by * uy)) * v
+            ex, ey = ca * ux + sa * wx, ca * uy + sa * wy
+            # forces.air_force, inlined
+            rvx, rvy = vx - wind_x, vy - wind_y
+            k = q_area * (lw * abs(ex * rvy - ey * rvx) + dw * abs(ex * rvx + ey * rvy))
+            sign = k * lift_ratio
+            if (-rvy * wx + rvx * wy) < 0.0:
+                sign = -sign  # exactly sign * (1 - 2)
+            fx, fy = -k * rvx + -rvy * sign, -k * rvy + rvx * sign
+            rx, ry = ox * ux + oy * wx, ox * uy + oy * wy
+            fax += fx
+            fay += fy
+            mair += rx * fy - ry * fx
+            pair += fx * vx + fy * vy
+        cx, cy = self.cx, self.cy
+        ax = tfx + dphi * (cx * wx - cy * ux)
+        ay = tfy + dphi * (cx * wy - cy * uy)
+        bxx = kf * nfx + ddphi * (cx * wx - cy * ux) - dphi2 * (cx * ux + cy * wx)
+        byy = kf * nfy + ddphi * (cx * wy - cy * uy) - dphi2 * (cx * uy + cy * wy)
+        cf = self.c_f
+        ffx, ffy = nfx - cf * tfx, nfy - cf * tfy
+        fbx, fby = -tby - cf * tbx, tbx - cf * tby
+        rfx, rfy = -(cx * ux + cy * wx), -(cx * uy + cy * wy)
+        rbx, rby = rfx - self.L * ux, rfy - self.L * uy
+        m, inertia = self.mass, self.inertia
+        a11, a12, a13 = m * ax, -ffx, -fbx
+        a21, a22, a23 = m * ay, -ffy, -fby
+        a31, a32, a33 = inertia * dphi, -(rfx * ffy - rfy * ffx), -(rbx * fby - rby * fbx)
+        r1 = fax - m * bxx * v2
+        r2 = fay - self._weight - m * byy * v2
+        r3 = mair - inertia * ddphi * v2
+        c11 = a22 * a33 - a23 * a32
+        c12 = a23 * a31 - a21 * a33
+        c13 = a21 * a32 - a22 * a31
+        det = a11 * c11 + a12 * c12 + a13 * c13
+        sdd = (r1 * c11 + a12 * (a23 * r3 - r2 * a33) + a13 * (r2 * a32 - a22 * r3)) / det
+        nf = (a11 * (r2 * a33 - a23 * r3) + r1 * c12 + a13 * (a21 * r3 - r2 * a31)) / det
+        nb = (a11 * (a22 * r3 - r2 * a32) + a12 * (r2 * a31 - a21 * r3) + r1 * c13) / det
+        return sdd, cf * (nf + nb * sbp) * v - pair, nf, nb
 
     def kinetics(self, config, sigma, v, wind_x, wind_y, keep_air=True):
         """Newton-Euler of the whole body at ``sigma`` (m) and ``v`` (m/s); wind (m/s).
