@@ -7,6 +7,8 @@ signal it steps like an FMI master. Outputs of the rigid dummy are evaluated in 
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from . import interface
@@ -23,83 +25,104 @@ def _output_times(stop_time: float, output_interval: float) -> list[float]:
     return times
 
 
-_FROZEN = ("frozen", None, None)
+class _Group(NamedTuple):
+    """Consecutive output rows ``start:stop`` that share one evaluation: ``key`` is ``(driven, config,
+    next_event, inputs)``, or None for rows frozen at the outcome; ``states`` their state vectors (rigid: a
+    tuple of arrays, one per component; driven: one vector per row)."""
+
+    start: int
+    stop: int
+    key: tuple | None
+    states: object
 
 
-def _trajectory(model: InrunModel, times: np.ndarray) -> list:
-    """Snapshot records at ``times`` of a run with constant inputs, exactly as ``advance(t)`` then
-    reading the outputs at each time would give them, without the per-time overhead: the cells are
-    integrated once, then each time is mapped onto its node or dense-output interval (vectorised)."""
+def _runs(keys) -> list[tuple[int, int]]:
+    """``(start, stop)`` of the runs of equal consecutive entries of the integer array ``keys``."""
+    edges = np.flatnonzero(keys[1:] != keys[:-1]) + 1
+    bounds = [0, *edges.tolist(), len(keys)]
+    return list(zip(bounds[:-1], bounds[1:]))
+
+
+def _trajectory(model: InrunModel, times: np.ndarray) -> list[_Group]:
+    """The output groups at ``times`` of a run with constant inputs, exactly as ``advance(t)`` then reading
+    the outputs at each time would give them, without the per-time overhead: the cells are integrated once,
+    then each time is mapped onto its node or dense-output interval, and every dense-output state is
+    interpolated in one vectorised pass (the same arithmetic as one at a time)."""
     nodes, cells, st = model.cells_until(float(times[-1]))
     committed = len(nodes) - 1
     count = np.searchsorted(np.array([c.end.t for c in cells[:committed]]), times + EPS_T, side="right")
-    frozen_from = committed if st.outcome else len(times) + len(nodes)
+    frozen = count >= committed if st.outcome else np.zeros(len(times), bool)
     intervals = [iv for cell in cells for iv in cell.intervals]
-    which = np.searchsorted(np.array([iv[3] for iv in intervals]) + EPS_T, times, side="left")
     at_node = times <= np.array([n.t for n in nodes])[count] + EPS_T
+    dense = ~(at_node | frozen)
+    which = np.searchsorted(np.array([iv[3] for iv in intervals]) + EPS_T, times[dense], side="left")
+    # (config, next_event) of each node and interval, numbered: the rows' keys as integers (-1: frozen)
+    ids: dict = {}
+    node_id = np.array([ids.setdefault((n.config, n.next_event), len(ids)) for n in nodes])
+    interval_id = np.array([ids.setdefault((iv[6], iv[7]), len(ids)) for iv in intervals] or [0])
+    key_id = np.full(len(times), -1)
+    key_id[at_node & ~frozen] = node_id[count[at_node & ~frozen]]
+    key_id[dense] = interval_id[which]
+    states = np.empty((len(times), len(nodes[0].y)))
+    states[at_node] = np.array([n.y for n in nodes], dtype=float)[count[at_node]]
+    if len(which):
+        ta, ya, fa, tb, yb, fb = (np.array([iv[c] for iv in intervals], dtype=float)[which] for c in range(6))
+        states[dense] = hermite(times[dense][:, None], ta[:, None], ya, fa, tb[:, None], yb, fb)
+    by_id = {i: key for key, i in ids.items()}
     inputs, driven = st.inputs, st.driven
-    records = []
-    for i, t in enumerate(times.tolist()):
-        c = int(count[i])
-        if c >= frozen_from:
-            records.append(_FROZEN)
-        elif at_node[i]:
-            n = nodes[c]
-            records.append(((driven, n.config, n.next_event, inputs), "node", n.y))
-        else:
-            interval = intervals[int(which[i])]
-            records.append(((driven, interval[6], interval[7], inputs), "dense", (t,) + interval[:6]))
-    return records
+    columns = None if driven else states.T.copy()  # the rigid dummy's components, contiguous
+    groups = []
+    for i, j in _runs(key_id):
+        if key_id[i] < 0:
+            groups.append(_Group(i, j, None, None))
+            continue
+        config, nxt = by_id[int(key_id[i])]
+        groups.append(_Group(i, j, (driven, config, nxt, inputs), states[i:j] if driven else tuple(columns[:, i:j])))
+    return groups
 
 
 def _snapshot(model: InrunModel):
-    """The current output state as a record of :func:`_columns`."""
+    """The current output state as ``(key, y)`` (key None after an outcome), a row of :func:`_stepped_groups`."""
     now = model.output_state()
     if now is None:
-        return _FROZEN
+        return None, None
     config, y, nxt, inputs, driven = now
-    return ((driven, config, nxt, inputs), "node", y)
+    return (driven, config, nxt, inputs), y
 
 
-def _states(records: list) -> list:
-    """The state vectors of records of one key: stored ones as they are, dense-output ones
-    interpolated, vectorised over their times (the same arithmetic as one at a time)."""
-    dense = [r[2] for r in records if r[1] == "dense"]
-    if not dense:
-        return [r[2] for r in records]
-    t, ta, ya, fa, tb, yb, fb = (np.array(col) for col in zip(*dense))
-    y = hermite(t[:, None], ta[:, None], ya, fa, tb[:, None], yb, fb)
-    it = iter(y)
-    as_tuple = isinstance(dense[0][2], tuple)
-    return [r[2] if r[1] != "dense" else (tuple(float(v) for v in next(it)) if as_tuple else next(it))
-            for r in records]
+def _stepped_groups(rows: list) -> list[_Group]:
+    """The output groups of snapshot rows ``(key, y)``: consecutive rows with equal keys."""
+    groups = []
+    i = 0
+    while i < len(rows):
+        key = rows[i][0]
+        j = i + 1
+        while j < len(rows) and rows[j][0] == key:
+            j += 1
+        ys = [y for _, y in rows[i:j]]
+        if key is not None and not key[0]:
+            ys = tuple(np.array([y[c] for y in ys]) for c in range(3))
+        groups.append(_Group(i, j, key, ys))
+        i = j
+    return groups
 
 
-def _columns(model: InrunModel, records: list) -> dict[str, np.ndarray]:
-    """Output columns of snapshot records ``(key, kind, payload)``: consecutive records of the rigid
-    dummy with equal contact configuration and inputs are evaluated in one vectorised pass."""
-    n = len(records)
+def _columns(model: InrunModel, groups: list[_Group], n: int) -> dict[str, np.ndarray]:
+    """Output columns of ``n`` rows from their groups: the rigid dummy's groups are evaluated in one
+    vectorised pass each, the driven body's row by row."""
     names = interface.OUTPUT_NAMES
     columns = np.empty((len(names), n))
-    i = 0
-    while i < n:
-        key = records[i][0]
-        j = i + 1
-        while j < n and records[j][0] == key:
-            j += 1
-        if key == "frozen":
+    for i, j, key, states in groups:
+        if key is None:
             columns[:, i:j] = np.array(model.output_values(), dtype=float)[:, None]
+            continue
+        driven, config, nxt, inputs = key
+        if driven:
+            for k, yk in enumerate(states):
+                columns[:, i + k] = model.engine.values(config, yk, nxt, inputs, True)
         else:
-            driven, config, nxt, inputs = key
-            ys = _states(records[i:j])
-            if driven:
-                for k, yk in enumerate(ys):
-                    columns[:, i + k] = model.engine.values(config, yk, nxt, inputs, True)
-            else:
-                arrays = tuple(np.array([yk[c] for yk in ys]) for c in range(3))
-                for row, value in enumerate(model.engine.values(config, arrays, nxt, inputs, False)):
-                    columns[row, i:j] = value
-        i = j
+            for row, value in enumerate(model.engine.values(config, states, nxt, inputs, False)):
+                columns[row, i:j] = value
     return dict(zip(names, columns))
 
 
@@ -121,7 +144,7 @@ def simulate(parameters: dict | None = None, stop_time: float = 12.0, output_int
     model.initialize()
     times = _output_times(stop_time, output_interval)
     if inputs is None:
-        records = _trajectory(model, np.array(times))
+        groups = _trajectory(model, np.array(times))
     else:
         columns = list(inputs.dtype.names[1:])
 
@@ -132,13 +155,14 @@ def simulate(parameters: dict | None = None, stop_time: float = 12.0, output_int
         # As fmpy does: inputs at t_k are set before the step from t_k; the row at t_k+1 is
         # recorded after that step, before the inputs of t_k+1 are set.
         apply_inputs(times[0])
-        records = [_snapshot(model)]
+        rows = [_snapshot(model)]
         for t in times[1:]:
             model.advance(t)
-            records.append(_snapshot(model))
+            rows.append(_snapshot(model))
             apply_inputs(t)
+        groups = _stepped_groups(rows)
     result = np.zeros(len(times), dtype=[("time", float)] + [(k, float) for k in interface.OUTPUT_NAMES])
     result["time"] = times
-    for name, column in _columns(model, records).items():
+    for name, column in _columns(model, groups, len(times)).items():
         result[name] = column
     return result
