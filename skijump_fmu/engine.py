@@ -344,6 +344,13 @@ class Engine:
         return (ts, at(ts)) if ts < tau else None
 
     # -- outputs ----------------------------------------------------------------------------------------------
+    def row(self, config, y, nxt, inputs, driven, outcome: int = RUNNING, outcome_t: float = 0.0) -> list:
+        """:meth:`values` of one state (floats), by the rigid dummy's scalar fast path where it applies (the
+        same bits: tests/test_core_fast_paths.py)."""
+        if driven:
+            return self.values(config, y, nxt, inputs, True, outcome, outcome_t)
+        return self.rigid.row(config, y, nxt, inputs[3], inputs[4], self.sigma0, outcome, outcome_t)
+
     def values(self, config, y, nxt, inputs, driven, outcome: int = RUNNING, outcome_t: float = 0.0) -> list:
         """Output values of a state in table order (interface units; rigid: ``y`` may hold arrays, vectorised)."""
         wx, wy = inputs[3], inputs[4]

@@ -357,7 +357,7 @@ class InrunModel:
         if cache is not None and cache[0] == inputs:
             return cache[1]
         config, y, nxt, inputs, driven = self._output_state(st)
-        values = self._engine.values(config, y, nxt, inputs, driven, st.outcome, st.node.t)
+        values = self._engine.row(config, y, nxt, inputs, driven, st.outcome, st.node.t)
         self._cache = (inputs, values)
         return values
 

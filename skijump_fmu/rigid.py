@@ -23,6 +23,24 @@ import numpy as np
 
 from .contact import BasePose, base_pose
 from .forces import G, air_force, cross, load_outputs
+from .interface import OUTPUT_NAMES, TAKEOFF
+
+_DEG = 180.0 / math.pi
+#: The order of :meth:`RigidDummy.row`'s values: the interface's output table (checked at import).
+ROW_ORDER = (
+    "distance", "x_toe", "y_toe", "speed", "x_com", "y_com", "vx_com", "vy_com", "foot_angle", "ankle_angle",
+    "knee_angle", "hip_angle", "ankle_rate", "knee_rate", "hip_rate", "normal_force", "normal_force_front",
+    "normal_force_back", "friction_force", "drag_force", "lift_force", "cop_from_toe", "cop_arm", "cop_on_base",
+    "moment_normal", "moment_friction", "moment_air", "moment_total", "angular_momentum", "ankle_moment",
+    "knee_moment", "hip_moment", "mechanical_energy", "dissipated_energy", "phase", "contact_events", "takeoff",
+    "takeoff_time", "takeoff_speed", "x_ankle", "y_ankle", "x_knee", "y_knee", "x_hip", "y_hip", "x_head",
+    "y_head", "outcome", "outcome_time", "joint_work", "ankle_limit_moment", "knee_limit_moment",
+    "hip_limit_moment", "clearance", "air_force_x_foot", "air_force_y_foot", "air_force_x_leg", "air_force_y_leg",
+    "air_force_x_thigh", "air_force_y_thigh", "air_force_x_upper_body", "air_force_y_upper_body",
+    "contact_force_x_front", "contact_force_y_front", "contact_force_x_back", "contact_force_y_back",
+)
+if ROW_ORDER != OUTPUT_NAMES:
+    raise ImportError("RigidDummy.row no longer follows the output table: update ROW_ORDER and row() together")
 
 
 class RigidKinetics(NamedTuple):
@@ -79,17 +97,28 @@ class RigidDummy:
             cy_sub = sum(g[0] * (g[3] - point[1]) for g in above) / m_sub
             i_sub = sum(g[1] + g[0] * ((g[2] - point[0]) ** 2 + (g[3] - point[1]) ** 2) for g in above)
             self.subchains.append((j + 1, point[0], point[1], m_sub, cx_sub, cy_sub, i_sub))
+        # For row: each sub-chain with the offsets of its segments' CoMs from its joint (foot frame, m).
+        self._subchain_arms = tuple((bjx, bjy, m_sub, dcx, dcy, i_sub,
+                                     tuple((g[2] - bjx, g[3] - bjy) for g in self.seg[first:]))
+                                    for first, bjx, bjy, m_sub, dcx, dcy, i_sub in self.subchains)
+        self._posture_deg = tuple(a * _DEG for a in posture)
+        self._kinetic_factors = (0.5 * self.mass, 0.5 * self.inertia)  # for the mechanical energy
 
     def rhs(self, config, sigma, v, wind_x, wind_y):
         """The integrator's right-hand side at toe coordinate ``sigma`` (m) and speed ``v`` (m/s), floats:
         ``(sigma_dd, dissipated_power, N_f, N_b)`` (m/s^2, W, N, N).
 
         The hot path of every run (four calls per RK4 step): :meth:`kinetics` with ``keep_air=False``,
-        inlined, with its constants hoisted, and otherwise the same operations in the same order, so the
-        same bits (tests/test_core_fast_paths.py holds the two bitwise equal).
+        inlined (:meth:`_solve`), with its constants hoisted and otherwise the same operations in the same
+        order, so the same bits (tests/test_core_fast_paths.py holds the two bitwise equal).
         """
-        xf, yf, tfx, tfy, kf, xb, yb, tbx, tby, kb, sbp, ux, uy, dphi, ddphi = base_pose(self.track, self.L, config,
-                                                                                        sigma)
+        return self._solve(base_pose(self.track, self.L, config, sigma), v, wind_x, wind_y, None)[:4]
+
+    def _solve(self, pose, v, wind_x, wind_y, air):
+        """Scalar Newton-Euler at ``pose`` and speed ``v`` (m/s): ``(sigma_dd, dissipated_power, N_f, N_b,
+        air moment about the CoM, d(x_com)/d(sigma), d(y_com)/d(sigma))`` (SI); with ``air`` a list, each
+        segment's ``(drag x, drag y, lift x, lift y)`` (N) is appended to it."""
+        xf, yf, tfx, tfy, kf, xb, yb, tbx, tby, kb, sbp, ux, uy, dphi, ddphi = pose
         wx, wy = -uy, ux
         nfx, nfy = -tfy, tfx
         v2 = v * v
@@ -106,12 +135,15 @@ class RigidDummy:
             sign = k * lift_ratio
             if (-rvy * wx + rvx * wy) < 0.0:
                 sign = -sign  # exactly sign * (1 - 2)
-            fx, fy = -k * rvx + -rvy * sign, -k * rvy + rvx * sign
+            dx, dy, lx, ly = -k * rvx, -k * rvy, -rvy * sign, rvx * sign
+            fx, fy = dx + lx, dy + ly
             rx, ry = ox * ux + oy * wx, ox * uy + oy * wy
             fax += fx
             fay += fy
             mair += rx * fy - ry * fx
             pair += fx * vx + fy * vy
+            if air is not None:
+                air.append((dx, dy, lx, ly))
         cx, cy = self.cx, self.cy
         ax = tfx + dphi * (cx * wx - cy * ux)
         ay = tfy + dphi * (cx * wy - cy * uy)
@@ -136,7 +168,79 @@ class RigidDummy:
         sdd = (r1 * c11 + a12 * (a23 * r3 - r2 * a33) + a13 * (r2 * a32 - a22 * r3)) / det
         nf = (a11 * (r2 * a33 - a23 * r3) + r1 * c12 + a13 * (a21 * r3 - r2 * a31)) / det
         nb = (a11 * (a22 * r3 - r2 * a32) + a12 * (r2 * a31 - a21 * r3) + r1 * c13) / det
-        return sdd, cf * (nf + nb * sbp) * v - pair, nf, nb
+        return sdd, cf * (nf + nb * sbp) * v - pair, nf, nb, mair, ax, ay
+
+    def row(self, config, y, next_event, wind_x, wind_y, sigma0, outcome, outcome_t) -> list:
+        """Every output of the rigid dummy at state ``y = (sigma, v, W)`` (floats) in table order
+        (:data:`ROW_ORDER`, interface units): the scalar fast path of ``Engine.values`` (the FMU reads it at
+        every communication point), the same operations in the same order as :meth:`outputs` and
+        ``Engine.values``, so the same bits (tests/test_core_fast_paths.py holds them equal).
+
+        ``sigma0`` is the release point (m, for ``distance``), ``outcome`` and ``outcome_t`` (s) the run's.
+        """
+        sigma, v, work = y
+        pose = base_pose(self.track, self.L, config, sigma)
+        air = []
+        sdd, _, nf, nb, mair, ax, ay = self._solve(pose, v, wind_x, wind_y, air)
+        xf, yf, tfx, tfy, _, _, _, tbx, tby, _, _, ux, uy, dphi, _ = pose
+        wx, wy = -uy, ux
+        nfx, nfy = -tfy, tfx
+        cf, length, cx, cy = self.c_f, self.L, self.cx, self.cy
+        omega = dphi * v
+        xc, yc = xf + cx * ux + cy * wx, yf + cx * uy + cy * wy
+        vxc, vyc = ax * v, ay * v
+        rfx, rfy = -(cx * ux + cy * wx), -(cx * uy + cy * wy)
+        rbx, rby = rfx - length * ux, rfy - length * uy
+        m_normal = (rfx * nfy - rfy * nfx) * nf + (rbx * tbx - rby * -tby) * nb
+        m_fric = -cf * ((rfx * tfy - rfy * tfx) * nf + (rbx * tby - rby * tbx) * nb)
+        n_total = nf + nb
+        (dx0, dy0, lx0, ly0), (dx1, dy1, lx1, ly1), (dx2, dy2, lx2, ly2), (dx3, dy3, lx3, ly3) = air
+        (xa, ya), (xk, yk), (xh, yh), (xd, yd) = ((xf + bx * ux + by * wx, yf + bx * uy + by * wy)
+                                                  for bx, by in self.points)
+        track = self.track
+        clearance = min(yk - track.height_at(xk), yh - track.height_at(xh), yd - track.height_at(xd))
+        ankle_m, knee_m, hip_m = self._joint_moments_scalar(pose, v, sdd, air)
+        half_m, half_i = self._kinetic_factors
+        cop = length * nb / n_total
+        ankle, knee, hip = self._posture_deg
+        zero = 0.0 * v
+        rate = zero * _DEG
+        took_off = outcome == TAKEOFF
+        return [
+            sigma - sigma0, xf, yf, v, xc, yc, vxc, vyc, math.atan2(uy, ux) * _DEG, ankle, knee, hip,
+            rate, rate, rate, n_total, nf, nb, cf * n_total, math.hypot(dx0 + dx1 + dx2 + dx3, dy0 + dy1 + dy2 + dy3),
+            math.hypot(lx0 + lx1 + lx2 + lx3, ly0 + ly1 + ly2 + ly3), cop, m_normal / n_total,
+            (0.0 <= cop) & (cop <= length), m_normal, m_fric, mair, m_normal + m_fric + mair, self.inertia * omega,
+            ankle_m, knee_m, hip_m,
+            half_m * (vxc * vxc + vyc * vyc) + half_i * omega * omega + self._weight * yc,
+            work, 3 if took_off else config[0], next_event, took_off, outcome_t if took_off else 0.0,
+            float(v) if took_off else 0.0, xa, ya, xk, yk, xh, yh, xd, yd, outcome,
+            outcome_t if outcome else 0.0, 0.0, zero, zero, zero, clearance,
+            dx0 + lx0, dy0 + ly0, dx1 + lx1, dy1 + ly1, dx2 + lx2, dy2 + ly2, dx3 + lx3, dy3 + ly3,
+            nf * (nfx - cf * tfx), nf * (nfy - cf * tfy), nb * (-tby - cf * tbx), nb * (tbx - cf * tby),
+        ]
+
+    def _joint_moments_scalar(self, pose, v, sdd, air):
+        """:meth:`joint_moments` on floats, from :meth:`_solve`'s pose, ``sdd`` and per-segment air forces."""
+        ux, uy, tfx, tfy, kf, dphi, ddphi = pose[11], pose[12], pose[2], pose[3], pose[4], pose[13], pose[14]
+        wx, wy = -uy, ux
+        nfx, nfy = -tfy, tfx
+        v2 = v * v
+        alpha = dphi * sdd + ddphi * v2
+        omega = dphi * v
+        omega2 = omega * omega
+        atx, aty = tfx * sdd + kf * nfx * v2, tfy * sdd + kf * nfy * v2
+        taus = []
+        for bjx, bjy, m_sub, dcx, dcy, i_sub, arms in self._subchain_arms:
+            rx, ry = bjx * ux + bjy * wx, bjx * uy + bjy * wy
+            ajx = atx - alpha * ry - omega2 * rx
+            ajy = aty + alpha * rx - omega2 * ry + G
+            rcx, rcy = dcx * ux + dcy * wx, dcx * uy + dcy * wy
+            tau = alpha * i_sub + m_sub * (rcx * ajy - rcy * ajx)
+            for (ox, oy), (dx, dy, lx, ly) in zip(arms, air[len(air) - len(arms):]):
+                tau -= (ox * ux + oy * wx) * (dy + ly) - (ox * uy + oy * wy) * (dx + lx)
+            taus.append(tau)
+        return taus[0], -taus[1], taus[2]
 
     def kinetics(self, config, sigma, v, wind_x, wind_y, keep_air=True):
         """Newton-Euler of the whole body at ``sigma`` (m) and ``v`` (m/s); wind (m/s).
