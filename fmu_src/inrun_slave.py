@@ -17,6 +17,7 @@ core the same way (``bundle.load``), so a host that imported another copy never 
 from __future__ import annotations
 
 import math
+import operator
 import threading
 
 from bundle import load  # resources/bundle.py, imported by the slave that loads this module
@@ -65,8 +66,10 @@ class InrunSlave:
         self.initialized = False
         self.init_error = None  # the message, once initialisation has failed
         self.start_time = 0.0
-        self._outputs = None  # the core's output values after the last step, in table order
-        self._host = None  # the same on the host's clock
+        # The output values in table order on the host's clock, once read: valid until a step, an input or a
+        # restored state changes them (None: not computed yet)
+        self._host = None
+        self._pickers = {}  # tuple of value references -> what picks their values out of the output list
         for var in interface.VARIABLES:
             self._register(var, *self._accessors(var))
         self.register_extra_variables()
@@ -108,6 +111,7 @@ class InrunSlave:
 
             def setter(value):
                 self.model.inputs[name] = value
+                self._host = None  # outputs are algebraic in the inputs
 
             return getter, setter
         if var.causality == "local":  # read by the FMI 2 linux64 shim after the calls the libraries cannot fail
@@ -132,28 +136,42 @@ class InrunSlave:
 
     # --- reading ------------------------------------------------------------------------------------
     def _current_outputs(self):
-        """Output values on the host's clock (cached per step; outputs are algebraic in the inputs)."""
-        if not self.initialized:
-            return None
-        values = self.model.output_values()
-        if values is not self._outputs:
-            self._outputs = values
-            self._host = _host_clock(values, self.start_time)
+        """Output values on the host's clock, or None before initialisation (computed once per step, input
+        change or restored state: outputs are algebraic in the inputs)."""
+        if self._host is None and self.initialized:
+            self._host = _host_clock(self.model.output_values(), self.start_time)
         return self._host
 
-    # A host reads every output after every step: one look-up of the core's output list per call, then
-    # indexing, instead of a getter call per variable (the per-step hot path).
+    # A host reads every output after every step: the cached output list, and the values picked out of it by
+    # one call per request (a host asks for the same references every step), instead of a getter call per
+    # variable (the per-step hot path).
     def _read(self, vrs, kind):
-        values = self._current_outputs()
+        values = self._host if self._host is not None else self._current_outputs()
         if values is None:
             getters = self._getters[kind]
             return [getters[vr]() for vr in vrs]
+        key = tuple(vrs)
+        pick = self._pickers.get(key)
+        if pick is None:
+            pick = self._picker(key, kind)
+        return pick(values)
+
+    def _picker(self, vrs: tuple, kind: str):
+        """What reads the values of ``vrs`` (of type ``kind``) from the output list, as a list; remembered."""
         at, getters = self._output_index, self._getters[kind]
-        return [values[at[vr]] if at[vr] >= 0 else getters[vr]() for vr in vrs]
+        if len(self._pickers) >= 64:  # a host that asks in ever new combinations: keep the memory bounded
+            self._pickers.clear()
+        if not vrs or not all(at[vr] >= 0 for vr in vrs):  # not only outputs (or an unknown reference: raise)
+            return lambda values: [values[at[vr]] if at[vr] >= 0 else getters[vr]() for vr in vrs]
+        positions = operator.itemgetter(*(at[vr] for vr in vrs))
+        pick = (lambda values: [positions(values)]) if len(vrs) == 1 else (lambda values: list(positions(values)))
+        self._pickers[vrs] = pick
+        return pick
 
     # --- initialisation and steps -------------------------------------------------------------------
     def exit_initialization_mode(self):
         self.init_error = None
+        self._host = None
         try:
             self.model.initialize()
         except _core.ParameterError as err:
@@ -171,12 +189,13 @@ class InrunSlave:
             self._error(f"do_step refused: {self.init_error or 'the FMU has not been initialised'}")
             return self.STEP_NOT_INITIALISED
         if self.START_TIME_FROM_FIRST_STEP and self.model.time == 0.0 and math.isfinite(current_time):
-            self.start_time, self._outputs = float(current_time), None  # no step yet: this is the host's start
+            self.start_time, self._host = float(current_time), None  # no step yet: this is the host's start
         problem = self._check_step(current_time, step_size)
         if problem:
             self._error(f"do_step(currentCommunicationPoint = {current_time!r}, communicationStepSize = "
                         f"{step_size!r}) refused: {problem}; the state is unchanged")
             return self.STEP_DISCARD
+        self._host = None
         try:
             self.model.advance(current_time + step_size - self.start_time)
         except (_core.InputError, _core.StepError) as err:
@@ -248,7 +267,7 @@ class InrunSlave:
                 (model.inputs[name],) = state_format.require(fields, f"u.{name}", "float", 1, finite=False)
         self.model, self.initialized, self.start_time = model, bool(initialized), start
         self.init_error = init_error if failed else None
-        self._outputs = None
+        self._host = None
 
     # Both libraries call these two on the class, so they cannot log: a byte string that is not a state of
     # this FMU becomes a _Rejected marker (and sets the thread's state_rejected, which the FMI 2 linux64 shim

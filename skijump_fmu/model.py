@@ -251,7 +251,7 @@ class InrunModel:
         if not (math.isfinite(t_end) and t_end >= st.t - EPS_T):
             raise ValueError(f"t_end = {t_end!r} s is not a finite time at or after the current time {st.t!r} s")
         if st.outcome:  # the outputs stay those of the outcome, with the inputs then in force
-            self._state = st._replace(t=max(st.t, t_end))
+            self._state = ModelState(max(st.t, t_end), *st[1:])
             return
         saved, saved_cell = st, self._cell
         try:
@@ -262,7 +262,7 @@ class InrunModel:
                 if cell.end.t > t_end + EPS_T:
                     break
                 st = self._commit(st, cell)
-            self._state = st._replace(t=t_end)
+            self._state = ModelState(t_end, *st[1:])  # st._replace(t=t_end), at a third of the cost (per step)
             self._cache = None
             self._check_finite()
         except Exception as err:  # noqa: BLE001 - any failure restores the state: nothing poisons the model
@@ -339,9 +339,10 @@ class InrunModel:
         except InputError:
             return st.inputs
 
-    def _output_state(self, st: ModelState):
-        """``(config, y, next_event, inputs, driven)`` of the outputs now (the pending inputs included)."""
-        inputs = self._pending_inputs(st)
+    def _output_state(self, st: ModelState, inputs: tuple | None = None):
+        """``(config, y, next_event, inputs, driven)`` of the outputs now (the pending inputs included, unless
+        given)."""
+        inputs = self._pending_inputs(st) if inputs is None else inputs
         driven = st.driven or (not st.outcome and any(inputs[:3]))
         config, y, nxt = self._current(st)
         if driven and not st.driven:
@@ -356,7 +357,7 @@ class InrunModel:
         cache = self._cache
         if cache is not None and cache[0] == inputs:
             return cache[1]
-        config, y, nxt, inputs, driven = self._output_state(st)
+        config, y, nxt, inputs, driven = self._output_state(st, inputs)
         values = self._engine.row(config, y, nxt, inputs, driven, st.outcome, st.node.t)
         self._cache = (inputs, values)
         return values

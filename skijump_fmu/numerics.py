@@ -73,7 +73,7 @@ def hermite(t, ta, ya, fa, tb, yb, fb):
     x3 = x2 * x
     h00, h10, h01, h11 = 2 * x3 - 3 * x2 + 1, (x3 - 2 * x2 + x) * dt, 3 * x2 - 2 * x3, (x3 - x2) * dt
     if isinstance(ya, tuple):
-        return tuple(h00 * a + h10 * b + h01 * c + h11 * e for a, b, c, e in zip(ya, fa, yb, fb))
+        return tuple([h00 * a + h10 * b + h01 * c + h11 * e for a, b, c, e in zip(ya, fa, yb, fb)])
     return h00 * ya + h10 * fa + h01 * yb + h11 * fb
 
 

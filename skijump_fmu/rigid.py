@@ -101,6 +101,8 @@ class RigidDummy:
         self._subchain_arms = tuple((bjx, bjy, m_sub, dcx, dcy, i_sub,
                                      tuple((g[2] - bjx, g[3] - bjy) for g in self.seg[first:]))
                                     for first, bjx, bjy, m_sub, dcx, dcy, i_sub in self.subchains)
+        self._arms_flat = tuple(tuple(c for arm in chain[6] for c in arm) for chain in self._subchain_arms)
+        self._points_flat = tuple(c for point in self.points for c in point)
         self._posture_deg = tuple(a * _DEG for a in posture)
         self._kinetic_factors = (0.5 * self.mass, 0.5 * self.inertia)  # for the mechanical energy
 
@@ -117,7 +119,7 @@ class RigidDummy:
     def _solve(self, pose, v, wind_x, wind_y, air):
         """Scalar Newton-Euler at ``pose`` and speed ``v`` (m/s): ``(sigma_dd, dissipated_power, N_f, N_b,
         air moment about the CoM, d(x_com)/d(sigma), d(y_com)/d(sigma))`` (SI); with ``air`` a list, each
-        segment's ``(drag x, drag y, lift x, lift y)`` (N) is appended to it."""
+        segment's ``(drag x, drag y, lift x, lift y, air force x, air force y)`` (N) is appended to it."""
         xf, yf, tfx, tfy, kf, xb, yb, tbx, tby, kb, sbp, ux, uy, dphi, ddphi = pose
         wx, wy = -uy, ux
         nfx, nfy = -tfy, tfx
@@ -143,7 +145,7 @@ class RigidDummy:
             mair += rx * fy - ry * fx
             pair += fx * vx + fy * vy
             if air is not None:
-                air.append((dx, dy, lx, ly))
+                air.append((dx, dy, lx, ly, fx, fy))
         cx, cy = self.cx, self.cy
         ax = tfx + dphi * (cx * wx - cy * ux)
         ay = tfy + dphi * (cx * wy - cy * uy)
@@ -194,12 +196,16 @@ class RigidDummy:
         m_normal = (rfx * nfy - rfy * nfx) * nf + (rbx * tbx - rby * -tby) * nb
         m_fric = -cf * ((rfx * tfy - rfy * tfx) * nf + (rbx * tby - rby * tbx) * nb)
         n_total = nf + nb
-        (dx0, dy0, lx0, ly0), (dx1, dy1, lx1, ly1), (dx2, dy2, lx2, ly2), (dx3, dy3, lx3, ly3) = air
-        (xa, ya), (xk, yk), (xh, yh), (xd, yd) = ((xf + bx * ux + by * wx, yf + bx * uy + by * wy)
-                                                  for bx, by in self.points)
+        (dx0, dy0, lx0, ly0, fx0, fy0), (dx1, dy1, lx1, ly1, fx1, fy1), (dx2, dy2, lx2, ly2, fx2, fy2), \
+            (dx3, dy3, lx3, ly3, fx3, fy3) = air
+        ax_, ay_, kx_, ky_, hx_, hy_, dx_, dy_ = self._points_flat
+        xa, ya = xf + ax_ * ux + ay_ * wx, yf + ax_ * uy + ay_ * wy
+        xk, yk = xf + kx_ * ux + ky_ * wx, yf + kx_ * uy + ky_ * wy
+        xh, yh = xf + hx_ * ux + hy_ * wx, yf + hx_ * uy + hy_ * wy
+        xd, yd = xf + dx_ * ux + dy_ * wx, yf + dx_ * uy + dy_ * wy
         track = self.track
         clearance = min(yk - track.height_at(xk), yh - track.height_at(xh), yd - track.height_at(xd))
-        ankle_m, knee_m, hip_m = self._joint_moments_scalar(pose, v, sdd, air)
+        ankle_m, knee_m, hip_m = self._joint_moments_scalar(pose, v, sdd, fx1, fy1, fx2, fy2, fx3, fy3)
         half_m, half_i = self._kinetic_factors
         cop = length * nb / n_total
         ankle, knee, hip = self._posture_deg
@@ -216,12 +222,13 @@ class RigidDummy:
             work, 3 if took_off else config[0], next_event, took_off, outcome_t if took_off else 0.0,
             float(v) if took_off else 0.0, xa, ya, xk, yk, xh, yh, xd, yd, outcome,
             outcome_t if outcome else 0.0, 0.0, zero, zero, zero, clearance,
-            dx0 + lx0, dy0 + ly0, dx1 + lx1, dy1 + ly1, dx2 + lx2, dy2 + ly2, dx3 + lx3, dy3 + ly3,
+            fx0, fy0, fx1, fy1, fx2, fy2, fx3, fy3,
             nf * (nfx - cf * tfx), nf * (nfy - cf * tfy), nb * (-tby - cf * tbx), nb * (tbx - cf * tby),
         ]
 
-    def _joint_moments_scalar(self, pose, v, sdd, air):
-        """:meth:`joint_moments` on floats, from :meth:`_solve`'s pose, ``sdd`` and per-segment air forces."""
+    def _joint_moments_scalar(self, pose, v, sdd, fx1, fy1, fx2, fy2, fx3, fy3):
+        """:meth:`joint_moments` on floats, unrolled, from :meth:`_solve`'s pose, ``sdd`` and the air forces on
+        the leg, thigh and upper body (N)."""
         ux, uy, tfx, tfy, kf, dphi, ddphi = pose[11], pose[12], pose[2], pose[3], pose[4], pose[13], pose[14]
         wx, wy = -uy, ux
         nfx, nfy = -tfy, tfx
@@ -231,16 +238,20 @@ class RigidDummy:
         omega2 = omega * omega
         atx, aty = tfx * sdd + kf * nfx * v2, tfy * sdd + kf * nfy * v2
         taus = []
-        for bjx, bjy, m_sub, dcx, dcy, i_sub, arms in self._subchain_arms:
+        for bjx, bjy, m_sub, dcx, dcy, i_sub, _ in self._subchain_arms:
             rx, ry = bjx * ux + bjy * wx, bjx * uy + bjy * wy
             ajx = atx - alpha * ry - omega2 * rx
             ajy = aty + alpha * rx - omega2 * ry + G
             rcx, rcy = dcx * ux + dcy * wx, dcx * uy + dcy * wy
-            tau = alpha * i_sub + m_sub * (rcx * ajy - rcy * ajx)
-            for (ox, oy), (dx, dy, lx, ly) in zip(arms, air[len(air) - len(arms):]):
-                tau -= (ox * ux + oy * wx) * (dy + ly) - (ox * uy + oy * wy) * (dx + lx)
-            taus.append(tau)
-        return taus[0], -taus[1], taus[2]
+            taus.append(alpha * i_sub + m_sub * (rcx * ajy - rcy * ajx))
+        (l_ox, l_oy, t_ox, t_oy, u_ox, u_oy), (t_ox2, t_oy2, u_ox2, u_oy2), (u_ox3, u_oy3) = self._arms_flat
+        ankle = taus[0] - ((l_ox * ux + l_oy * wx) * fy1 - (l_ox * uy + l_oy * wy) * fx1)
+        ankle -= (t_ox * ux + t_oy * wx) * fy2 - (t_ox * uy + t_oy * wy) * fx2
+        ankle -= (u_ox * ux + u_oy * wx) * fy3 - (u_ox * uy + u_oy * wy) * fx3
+        knee = taus[1] - ((t_ox2 * ux + t_oy2 * wx) * fy2 - (t_ox2 * uy + t_oy2 * wy) * fx2)
+        knee -= (u_ox2 * ux + u_oy2 * wx) * fy3 - (u_ox2 * uy + u_oy2 * wy) * fx3
+        hip = taus[2] - ((u_ox3 * ux + u_oy3 * wx) * fy3 - (u_ox3 * uy + u_oy3 * wy) * fx3)
+        return ankle, -knee, hip
 
     def kinetics(self, config, sigma, v, wind_x, wind_y, keep_air=True):
         """Newton-Euler of the whole body at ``sigma`` (m) and ``v`` (m/s); wind (m/s).
