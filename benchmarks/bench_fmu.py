@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/bench_fmu.py [--repeat 3] [--fmu dist/skijump_inrun.fmu]
+    python benchmarks/bench_fmu.py [--repeat 3] [--fmu dist/skijump_inrun.fmu] [--previous OLD.fmu]
 
 It builds ``skijump_inrun.fmu`` into a temporary directory (unless ``--fmu`` is given) and a trivial
 pythonfmu FMU with the same number of output variables of each type (and the same number of
@@ -10,7 +10,9 @@ parameters and inputs), whose ``do_step`` does nothing but advance a counter. Bo
 ``fmpy.simulate_fmu`` over the default experiment, 0..12 s at 1 ms output intervals (12 000 steps,
 every output recorded at every step). The wall time of each (median of ``--repeat``, the cases
 interleaved), the ratio, and the core alone (``skijump_fmu.simulate``, and stepped like the FMU,
-no FMI) are printed. Target: ratio <= 2.
+no FMI) are printed. ``--previous`` adds an FMU of an earlier design (for example built from a worktree of
+the previous commit), measured in the same interleaved runs, so both ratios come from one run. Target: ratio
+<= 1.3 (issue 12).
 """
 
 from __future__ import annotations
@@ -79,8 +81,10 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=3, help="runs per case; the median is reported")
     parser.add_argument("--fmu", type=Path, help="an already built skijump_inrun.fmu (default: build one)")
+    parser.add_argument("--previous", type=Path, help="an FMU of the previous design, measured alongside")
     args = parser.parse_args(argv)
 
+    import numpy as np
     from fmpy import extract, read_model_description, simulate_fmu
 
     import build_fmu
@@ -96,9 +100,10 @@ def main(argv=None) -> int:
         assert len(set(n_outputs.values())) == 1, n_outputs
         # extract once, so that unzipping is not timed
         fmu_dir, trivial_dir = extract(str(fmu), str(tmp / "x_fmu")), extract(str(trivial), str(tmp / "x_triv"))
+        previous_dir = extract(str(args.previous), str(tmp / "x_prev")) if args.previous else None
 
-        def run_fmu():
-            return simulate_fmu(fmu_dir, start_time=0.0, stop_time=STOP,
+        def run_fmu(directory=fmu_dir):
+            return simulate_fmu(directory, start_time=0.0, stop_time=STOP,
                                 output_interval=INTERVAL, start_values=K120_HRS)
 
         def run_trivial():
@@ -117,9 +122,13 @@ def main(argv=None) -> int:
                 model.outputs()
             return model.outputs()
 
-        run_fmu(), run_trivial()  # warm-up: imports, first load of the shared libraries
-        measured = timed({"fmu": run_fmu, "trivial": run_trivial, "core": run_core, "stepped": run_core_stepped},
-                         args.repeat)
+        cases = {"fmu": run_fmu, "trivial": run_trivial, "core": run_core, "stepped": run_core_stepped}
+        if previous_dir:
+            cases["previous"] = lambda: run_fmu(previous_dir)
+        for case in ("fmu", "trivial", "previous"):  # warm-up: imports, first load of the shared libraries
+            if case in cases:
+                cases[case]()
+        measured = timed(cases, args.repeat)
         (t_fmu, r_fmu), (t_trivial, r_trivial) = measured["fmu"], measured["trivial"]
         (t_core, r_core), (t_stepped, _) = measured["core"], measured["stepped"]
 
@@ -133,12 +142,17 @@ def main(argv=None) -> int:
     print(f"  {'case':40s} {'wall s':>8s} {'us/step':>9s}")
     print(f"  {'skijump_inrun.fmu (fmpy)':40s} {t_fmu:8.3f} {t_fmu * us:9.1f}")
     print(f"  {'trivial pythonfmu FMU (fmpy), the floor':40s} {t_trivial:8.3f} {t_trivial * us:9.1f}")
+    if "previous" in measured:
+        t_prev, r_prev = measured["previous"]
+        same = all(np.array_equal(r_prev[n], r_fmu[n]) for n in r_fmu.dtype.names)
+        print(f"  {'previous design (--previous, fmpy)':40s} {t_prev:8.3f} {t_prev * us:9.1f}   "
+              f"ratio to the floor {t_prev / t_trivial:.2f}; results bitwise equal to this FMU's: {same}")
     print(f"  {'core alone, skijump_fmu.simulate':40s} {t_core:8.3f} {t_core * us:9.1f}")
     print(f"  {'core alone, advance + outputs() per step':40s} {t_stepped:8.3f} {t_stepped * us:9.1f}")
     print(f"  take-off at {takeoff:.3f} s (outputs frozen afterwards); take-off speed "
           f"{float(r_fmu['takeoff_speed'][-1]):.4f} m/s; core agrees: "
           f"{float(r_core['takeoff_speed'][-1]) == float(r_fmu['takeoff_speed'][-1])}")
-    print(f"ratio FMU / floor = {ratio:.2f} (target <= 2: {'met' if ratio <= 2 else 'NOT met'}); "
+    print(f"ratio FMU / floor = {ratio:.2f} (target <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'}); "
           f"FMI + adapter cost above the stepped core: {(t_fmu - t_stepped) * us:.1f} us/step "
           f"(the floor's: {t_trivial * us:.1f})")
     return 0

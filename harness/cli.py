@@ -376,6 +376,7 @@ def main(argv=None) -> int:
     finalisation and sometimes aborts the process after all the work is done (see harness/fmu_exit.py).
     """
     as_program = argv is None
+    os.environ["MPLBACKEND"] = "Agg"  # figures go to files; importing harness.figures leaves the backend alone
     ap = build_parser()
     args, extra = ap.parse_known_args(argv)
     if extra:  # as parse_args does, but sweep and plot-sweep say it on one line

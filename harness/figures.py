@@ -1,7 +1,10 @@
 """The paper's figures (2, 3 A-E, 4), the rate-of-moment-change figure and the GIF animation.
 
 All figures read the result by name. Time is from release (s); moments are about the whole-body CoM,
-positive = backward (counter-clockwise, MODEL.md section 2); joint moments positive = extension.
+positive = backward (counter-clockwise, docs/model.md#conventions); joint moments positive = extension.
+
+Importing this module chooses no matplotlib backend (a notebook keeps its own); the command line chooses
+Agg (harness/cli.py).
 """
 
 from __future__ import annotations
@@ -10,13 +13,11 @@ import math
 from pathlib import Path
 
 import matplotlib
+import matplotlib.pyplot as plt
+import numpy as np
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-
-from harness.analysis import JOINTS, event_times, event_window, live_rows, segment_rates  # noqa: E402
-from skijump_fmu.human import RATE_PER_LEG, measured_rate_cap  # noqa: E402
+from harness.analysis import JOINTS, event_times, event_window, live_rows, segment_rates
+from skijump_fmu.human import RATE_PER_LEG, measured_rate_cap
 
 # Stick figures are drawn from the FMU's joint-position outputs (x_ankle ... y_head); the CoM dot is its
 # x_com, y_com output. Only the support base's back end is derived: contact_length behind the toe.
@@ -347,11 +348,10 @@ def figure_rates(runs):
 
 def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 0.1, dpi: int = 80):
     """A GIF of the stick figure down the in-run: the overview (left) and a close-up that rides with the toe
-    (right, metres from the toe).
+    (right, metres from the toe), one frame every ``frame_dt`` (s) of the run.
 
-    Rendered by blitting: the axes, the track and the labels are drawn once; each frame restores that
-    background and draws only the moving artists (the dot, the stick figure, the force arrows, the titles),
-    which are created once and updated in place.
+    Rendered by blitting (:func:`_gif_scene`). Every frame is mapped onto one 64-colour palette, taken once
+    from the first, middle and last frames (a median cut per frame cost most of the GIF's time).
     """
     from PIL import Image
 
@@ -360,38 +360,66 @@ def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 
     t = res["time"]
     frames = [int(idx_live[min(np.searchsorted(t[idx_live], tf), len(idx_live) - 1)])
               for tf in np.arange(0, t[idx_live[-1]] + 1e-9, frame_dt)]
-    fig, (a0, a1) = plt.subplots(1, 2, figsize=(10, 4.6), dpi=dpi, gridspec_kw={"width_ratios": [1.5, 1]})
+    render = _gif_scene(res, parameters, dpi)
+    samples = [render(i) for i in (frames[0], frames[len(frames) // 2], frames[-1])]
+    strip = Image.new("RGB", (samples[0].width, sum(im.height for im in samples) + 60))
+    for k, im in enumerate(samples):
+        strip.paste(im, (0, k * im.height))
+    for k, color in enumerate(("tab:red", "tab:brown", "tab:cyan")):  # the arrows' and the dot's exact colours
+        swatch = tuple(round(255 * c) for c in matplotlib.colors.to_rgb(color))
+        strip.paste(swatch, (k * 60, strip.height - 60, k * 60 + 60, strip.height))
+    palette = strip.quantize(colors=64)
+    images = [render(i).quantize(palette=palette, dither=Image.Dither.NONE) for i in frames]
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
+    return path
+
+
+def _gif_scene(res, parameters, dpi: int):
+    """The GIF's figure, drawn once, and ``render(row index) -> RGB image`` of one frame.
+
+    The axes, the track and the labels are drawn once; each frame restores that background and draws only the
+    moving artists (the dot, the stick figure, the force arrows, the titles), created once and updated in place.
+    The figure has its own Agg canvas, so no pyplot backend is involved.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Circle
+    from PIL import Image
+
+    fig = Figure(figsize=(10, 4.6), dpi=dpi)
+    canvas = FigureCanvasAgg(fig)
+    a0, a1 = fig.subplots(1, 2, gridspec_kw={"width_ratios": [1.5, 1]})
     fig.subplots_adjust(left=0.07, right=0.98, bottom=0.12, top=0.88, wspace=0.22)
     phase_name = {0: "first straight", 1: "transition curve", 2: "take-off table", 3: "taken off"}
+    live = live_rows(res)
     x, y = res["x_toe"][live], res["y_toe"][live]
     a0.plot(x, y, "k", lw=1)
-    a0.set_aspect("equal")
-    a0.set_xlabel("x (m)")
-    a0.set_ylabel("y (m)")
-    a0.grid(alpha=0.3)
+    for ax, label in ((a0, ""), (a1, " from the toe")):
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"x{label} (m)")
+        ax.set_ylabel(f"y{label} (m)")
+        ax.grid(alpha=0.3)
     a1.set_xlim(-2.2, 1.0)
     a1.set_ylim(-0.8, 1.8)
-    a1.set_aspect("equal")
-    a1.set_xlabel("x from the toe (m)")
-    a1.set_ylabel("y from the toe (m)")
-    a1.grid(alpha=0.3)
     title0, title1 = a0.set_title(" ", fontsize=10), a1.set_title(" ", fontsize=10)
     (dot,) = a0.plot([], [], "o", color="tab:red", ms=6)
     (track,) = a1.plot([], [], "k", lw=1)
     (base,) = a1.plot([], [], "k", lw=3, solid_capstyle="butt")
     (chain,) = a1.plot([], [], "k", lw=2, marker="o", ms=3)
     (com,) = a1.plot([], [], "o", color="k", ms=7, mec="k")
-    head = a1.add_patch(plt.Circle((0, 0), 0.06 * float(parameters.get("body_height", 1.75)), fill=False, lw=1.5))
+    h = float(parameters.get("body_height", 1.75))
+    head = a1.add_patch(Circle((0, 0), 0.06 * h, fill=False, lw=1.5))
     arrows = [a1.annotate("", (0, 0), (0, 0), arrowprops=dict(arrowstyle="-|>", color=c, lw=w))
               for c, w in (("tab:red", 2), ("tab:brown", 1.5), ("tab:cyan", 1.5))]
     moving = [title0, title1, dot, track, base, chain, com, head, *arrows]
     for art in moving:
         art.set_animated(True)
-    fig.canvas.draw()
-    background = fig.canvas.copy_from_bbox(fig.bbox)
-    h = float(parameters.get("body_height", 1.75))
-    images = []
-    for i in frames:
+    canvas.draw()
+    background = canvas.copy_from_bbox(fig.bbox)
+
+    def render(i):
         row = res[i]
         o = np.array([row["x_toe"], row["y_toe"]])
         p = stick_points(row, parameters)
@@ -413,16 +441,13 @@ def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 
         title0.set_text(f"t = {row['time']:.1f} s   v = {row['speed']:.1f} m/s ({3.6 * row['speed']:.0f} km/h)   "
                         f"{phase_name.get(int(row['phase']), '')}")
         title1.set_text(f"normal force {row['normal_force']:.0f} N (red, 1 m per 1000 N)")
-        fig.canvas.restore_region(background)
+        canvas.restore_region(background)
         for art in moving:
             art.axes.draw_artist(art)
-        images.append(Image.frombuffer("RGBA", fig.canvas.get_width_height(), bytes(fig.canvas.buffer_rgba()),
-                                       "raw", "RGBA", 0, 1).convert("RGB").quantize(colors=64))
-    plt.close(fig)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    images[0].save(path, save_all=True, append_images=images[1:], duration=int(1000 / fps), loop=0)
-    return path
+        return Image.frombuffer("RGBA", canvas.get_width_height(), canvas.buffer_rgba(), "raw", "RGBA", 0,
+                                1).convert("RGB")
+
+    return render
 
 
 GIF_COLUMNS = ("time", "phase", "speed", "x_toe", "y_toe", "foot_angle", "x_ankle", "y_ankle", "x_knee", "y_knee",

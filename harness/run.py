@@ -84,8 +84,9 @@ def write_result_csv(res: np.ndarray, path: Path) -> None:
     """Every column of the result, by name, one row per output time (atomically)."""
     names = res.dtype.names
     cols = np.column_stack([np.asarray(res[n], dtype=float) for n in names])
+    row_format = ",".join(["%.12g"] * len(names))  # one % per row: the same text as f"{v:.12g}" per value
     lines = [",".join(names)]
-    lines += [",".join(f"{v:.12g}" for v in row) for row in cols]
+    lines += [row_format % tuple(row) for row in cols.tolist()]
     atomic_write_text(path, "\n".join(lines) + "\n")
 
 
