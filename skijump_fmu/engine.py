@@ -166,8 +166,7 @@ class Engine:
         """One RK4 step of length ``h`` (s) from ``y``, given its derivative ``k1``."""
         if driven:
             return rk4_array(lambda z: self.deriv(z, config, inputs, True)[0], y, h, k1)
-        rhs, wx, wy = self.rigid.rhs, inputs[3], inputs[4]
-        return rk4_slide(lambda s, v: rhs(config, s, v, wx, wy)[:2], y, h, k1)
+        return rk4_slide(self.rigid.acceleration(config, inputs[3], inputs[4]), y, h, k1)
 
     def _locate_sigma(self, y, fy, y1, h, config, inputs, driven, sigma_event):
         """Step length tau in (0, h] at which the RK4 step from (y, derivative fy) reaches

@@ -86,6 +86,9 @@ class RigidDummy:
         self._air_segments = tuple((g[2], g[3], g[4], g[5], g[6], g[7], g[2] - self.cx, g[3] - self.cy)
                                    for g in self.seg)
         self._weight = self.mass * G  # N
+        # _solve's constants in one tuple: one attribute look-up per call instead of ten (the hot path)
+        self._solve_constants = (self.q_area, self.lift_ratio, self.cx, self.cy, self.c_f, self.L, self.mass,
+                                 self.inertia, self._weight, self._air_segments)
         # Sub-chains above each joint (ankle: leg+thigh+UB; knee: thigh+UB; hip: UB): joint point,
         # mass, CoM offset from the joint and inertia about the joint (foot frame; rigid posture).
         self.points = (lay.ankle, lay.knee, lay.hip, lay.head)  # foot frame (m)
@@ -116,18 +119,28 @@ class RigidDummy:
         """
         return self._solve(base_pose(self.track, self.L, config, sigma), v, wind_x, wind_y, None)[:4]
 
+    def acceleration(self, config, wind_x, wind_y):
+        """``(sigma, v) -> (sigma_dd, dissipated_power)`` of :meth:`rhs` in ``config`` and a wind (m/s): the
+        RK4 stages' function, calling :meth:`_solve` directly (one call less per stage)."""
+        track, length, solve = self.track, self.L, self._solve
+
+        def accel(sigma, v):
+            return solve(base_pose(track, length, config, sigma), v, wind_x, wind_y, None)[:2]
+
+        return accel
+
     def _solve(self, pose, v, wind_x, wind_y, air):
         """Scalar Newton-Euler at ``pose`` and speed ``v`` (m/s): ``(sigma_dd, dissipated_power, N_f, N_b,
         air moment about the CoM, d(x_com)/d(sigma), d(y_com)/d(sigma))`` (SI); with ``air`` a list, each
         segment's ``(drag x, drag y, lift x, lift y, air force x, air force y)`` (N) is appended to it."""
         xf, yf, tfx, tfy, kf, xb, yb, tbx, tby, kb, sbp, ux, uy, dphi, ddphi = pose
+        q_area, lift_ratio, cx, cy, cf, length, m, inertia, weight, segments = self._solve_constants
         wx, wy = -uy, ux
         nfx, nfy = -tfy, tfx
         v2 = v * v
         dphi2 = dphi * dphi
-        q_area, lift_ratio = self.q_area, self.lift_ratio
         fax = fay = mair = pair = 0.0
-        for bx, by, ca, sa, lw, dw, ox, oy in self._air_segments:
+        for bx, by, ca, sa, lw, dw, ox, oy in segments:
             vx = (tfx + dphi * (bx * wx - by * ux)) * v
             vy = (tfy + dphi * (bx * wy - by * uy)) * v
             ex, ey = ca * ux + sa * wx, ca * uy + sa * wy
@@ -146,22 +159,19 @@ class RigidDummy:
             pair += fx * vx + fy * vy
             if air is not None:
                 air.append((dx, dy, lx, ly, fx, fy))
-        cx, cy = self.cx, self.cy
         ax = tfx + dphi * (cx * wx - cy * ux)
         ay = tfy + dphi * (cx * wy - cy * uy)
         bxx = kf * nfx + ddphi * (cx * wx - cy * ux) - dphi2 * (cx * ux + cy * wx)
         byy = kf * nfy + ddphi * (cx * wy - cy * uy) - dphi2 * (cx * uy + cy * wy)
-        cf = self.c_f
         ffx, ffy = nfx - cf * tfx, nfy - cf * tfy
         fbx, fby = -tby - cf * tbx, tbx - cf * tby
         rfx, rfy = -(cx * ux + cy * wx), -(cx * uy + cy * wy)
-        rbx, rby = rfx - self.L * ux, rfy - self.L * uy
-        m, inertia = self.mass, self.inertia
+        rbx, rby = rfx - length * ux, rfy - length * uy
         a11, a12, a13 = m * ax, -ffx, -fbx
         a21, a22, a23 = m * ay, -ffy, -fby
         a31, a32, a33 = inertia * dphi, -(rfx * ffy - rfy * ffx), -(rbx * fby - rby * fbx)
         r1 = fax - m * bxx * v2
-        r2 = fay - self._weight - m * byy * v2
+        r2 = fay - weight - m * byy * v2
         r3 = mair - inertia * ddphi * v2
         c11 = a22 * a33 - a23 * a32
         c12 = a23 * a31 - a21 * a33
