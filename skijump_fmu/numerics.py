@@ -73,6 +73,10 @@ def hermite(t, ta, ya, fa, tb, yb, fb):
     x3 = x2 * x
     h00, h10, h01, h11 = 2 * x3 - 3 * x2 + 1, (x3 - 2 * x2 + x) * dt, 3 * x2 - 2 * x3, (x3 - x2) * dt
     if isinstance(ya, tuple):
+        if len(ya) == 3:  # the rigid dummy's state, at every communication point of the FMU: unrolled
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (e0, e1, e2) = ya, fa, yb, fb
+            return (h00 * a0 + h10 * b0 + h01 * c0 + h11 * e0, h00 * a1 + h10 * b1 + h01 * c1 + h11 * e1,
+                    h00 * a2 + h10 * b2 + h01 * c2 + h11 * e2)
         return tuple([h00 * a + h10 * b + h01 * c + h11 * e for a, b, c, e in zip(ya, fa, yb, fb)])
     return h00 * ya + h10 * fa + h01 * yb + h11 * fb
 

@@ -1,7 +1,8 @@
 """The fast paths change no result: each is held bitwise equal to the general code it stands in for.
 
 * ``RigidDummy.rhs`` (the integrator's right-hand side, inlined) against ``RigidDummy.kinetics``;
-* ``numerics.rk4_slide`` (RK4 unrolled for the rigid dummy's state) against ``numerics.rk4_tuple``;
+* ``numerics.rk4_slide`` (RK4 unrolled for the rigid dummy's state) against ``numerics.rk4_tuple``, and the
+  unrolled dense output of a three-component state against the general one;
 * ``Engine.row`` (one state's outputs, the rigid dummy's scalar path) against ``Engine.values``;
 * ``simulate`` with constant inputs (nodes and dense output mapped with array operations) against the same
   run stepped like an FMI master (``advance`` + the outputs at every communication point);
@@ -24,7 +25,7 @@ from conftest import K120_HRS, ROOT
 from skijump_fmu import InrunModel, simulate
 from skijump_fmu.contact import base_pose
 from skijump_fmu.interface import INPUT_NAMES, OUTPUT_NAMES, VARIABLES
-from skijump_fmu.numerics import rk4_slide, rk4_tuple
+from skijump_fmu.numerics import hermite, rk4_slide, rk4_tuple
 
 # Hills and parameter sets whose runs cross every configuration of the rigid dummy (straight, circle, cubic
 # transition, table, the contacts on different pieces), and an at-rest start.
@@ -94,6 +95,17 @@ def test_the_unrolled_rk4_step_is_rk4_tuple():
         k1 = f(y)
         for h in (5e-3, 1.7e-3, 1e-9):
             assert same_bits(rk4_slide(accel, y, h, k1), rk4_tuple(f, y, h, k1))
+
+
+def test_the_unrolled_dense_output_of_three_components_is_the_general_one():
+    rng = random.Random(5)
+    for _ in range(5000):
+        ta = rng.uniform(0.0, 10.0)
+        tb = ta + rng.uniform(1e-7, 5e-3)
+        t = rng.uniform(ta, tb)
+        ya, fa, yb, fb = (tuple(rng.uniform(-80.0, 80.0) for _ in range(3)) for _ in range(4))
+        general = hermite(t, ta, ya + (0.0,), fa + (0.0,), tb, yb + (0.0,), fb + (0.0,))[:3]
+        assert same_bits(hermite(t, ta, ya, fa, tb, yb, fb), general)
 
 
 @pytest.mark.parametrize("case", CASES)
