@@ -18,6 +18,7 @@ the previous commit), measured in the same interleaved runs, so both ratios come
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import statistics
 import sys
@@ -65,6 +66,23 @@ def build_trivial(dest: Path, variables) -> Path:
     return Path(FmuBuilder.build_FMU(script, dest=dest))
 
 
+@contextlib.contextmanager
+def own_slave_module(directory: str, modules: dict):
+    """Run an FMU with its own slave code: pythonfmu imports the slave module by its name (the model
+    identifier), so a second build of the same FMU in one process would otherwise run the first one's module.
+    Each extracted FMU gets the module it imported itself the first time."""
+    name = "skijump_inrun"
+    if directory in modules:
+        sys.modules[name] = modules[directory]
+    else:
+        sys.modules.pop(name, None)
+    try:
+        yield
+    finally:
+        if directory not in modules and name in sys.modules:
+            modules[directory] = sys.modules[name]
+
+
 def timed(cases: dict, repeat: int) -> dict[str, tuple[float, object]]:
     """Median wall time and last result of each case; the cases are interleaved, so load drifts hit all."""
     times: dict[str, list[float]] = {name: [] for name in cases}
@@ -102,9 +120,12 @@ def main(argv=None) -> int:
         fmu_dir, trivial_dir = extract(str(fmu), str(tmp / "x_fmu")), extract(str(trivial), str(tmp / "x_triv"))
         previous_dir = extract(str(args.previous), str(tmp / "x_prev")) if args.previous else None
 
+        slave_modules: dict = {}  # extracted FMU -> its own slave module (see own_slave_module)
+
         def run_fmu(directory=fmu_dir):
-            return simulate_fmu(directory, start_time=0.0, stop_time=STOP,
-                                output_interval=INTERVAL, start_values=K120_HRS)
+            with own_slave_module(directory, slave_modules):
+                return simulate_fmu(directory, start_time=0.0, stop_time=STOP,
+                                    output_interval=INTERVAL, start_values=K120_HRS)
 
         def run_trivial():
             return simulate_fmu(trivial_dir, start_time=0.0, stop_time=STOP,
