@@ -223,6 +223,8 @@ class Engine:
 
         Returns ``(tau_e, y_e, f_e, aux_e, outcome, reason)``."""
         g1 = self.guards(y1, aux1, config, driven)
+        if min(g1) > 0.0:  # nothing can have crossed (the common case, checked at a fifth of the cost)
+            return None
         crossed = [i for i, g in enumerate(g1) if g <= 0.0 < g0[i]]
         if not crossed:
             return None

@@ -308,7 +308,7 @@ class InrunModel:
         self._cell = None
         if not all(math.isfinite(v) for v in cell.end.y):
             raise StepError(f"the state became non-finite at t = {cell.end.t!r} s")
-        return st._replace(node=cell.end, outcome=cell.outcome, outcome_reason=cell.reason)
+        return ModelState(st.t, cell.end, st.driven, st.inputs, cell.outcome, cell.reason)  # st._replace(...)
 
     def _check_finite(self) -> None:
         values = self.output_values()

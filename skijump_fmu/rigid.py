@@ -159,13 +159,15 @@ class RigidDummy:
             pair += fx * vx + fy * vy
             if air is not None:
                 air.append((dx, dy, lx, ly, fx, fy))
-        ax = tfx + dphi * (cx * wx - cy * ux)
-        ay = tfy + dphi * (cx * wy - cy * uy)
-        bxx = kf * nfx + ddphi * (cx * wx - cy * ux) - dphi2 * (cx * ux + cy * wx)
-        byy = kf * nfy + ddphi * (cx * wy - cy * uy) - dphi2 * (cx * uy + cy * wy)
+        # the CoM's offset from the toe and its normal, each formed once (kinetics forms them twice)
+        jx, jy, px, py = cx * wx - cy * ux, cx * wy - cy * uy, cx * ux + cy * wx, cx * uy + cy * wy
+        ax = tfx + dphi * jx
+        ay = tfy + dphi * jy
+        bxx = kf * nfx + ddphi * jx - dphi2 * px
+        byy = kf * nfy + ddphi * jy - dphi2 * py
         ffx, ffy = nfx - cf * tfx, nfy - cf * tfy
         fbx, fby = -tby - cf * tbx, tbx - cf * tby
-        rfx, rfy = -(cx * ux + cy * wx), -(cx * uy + cy * wy)
+        rfx, rfy = -px, -py
         rbx, rby = rfx - length * ux, rfy - length * uy
         a11, a12, a13 = m * ax, -ffx, -fbx
         a21, a22, a23 = m * ay, -ffy, -fby
