@@ -30,7 +30,7 @@ from .driven import DrivenBody
 from .errors import ParameterError
 from .hill import CURVE, TABLE, HillGeometry, Track
 from .interface import FELL, LOST_CONTACT, RUNNING, STOPPED, TAKEOFF
-from .numerics import first_crossing, rk4_array, rk4_tuple
+from .numerics import first_crossing, rk4_array, rk4_slide
 from .rigid import RigidDummy
 from .state import Node
 
@@ -166,7 +166,7 @@ class Engine:
         """One RK4 step of length ``h`` (s) from ``y``, given its derivative ``k1``."""
         if driven:
             return rk4_array(lambda z: self.deriv(z, config, inputs, True)[0], y, h, k1)
-        return rk4_tuple(lambda z: self.deriv(z, config, inputs, False)[0], y, h, k1)
+        return rk4_slide(self.rigid.acceleration(config, inputs[3], inputs[4]), y, h, k1)
 
     def _locate_sigma(self, y, fy, y1, h, config, inputs, driven, sigma_event):
         """Step length tau in (0, h] at which the RK4 step from (y, derivative fy) reaches
@@ -223,6 +223,8 @@ class Engine:
 
         Returns ``(tau_e, y_e, f_e, aux_e, outcome, reason)``."""
         g1 = self.guards(y1, aux1, config, driven)
+        if min(g1) > 0.0:  # nothing can have crossed (the common case, checked at a fifth of the cost)
+            return None
         crossed = [i for i, g in enumerate(g1) if g <= 0.0 < g0[i]]
         if not crossed:
             return None
@@ -343,6 +345,13 @@ class Engine:
         return (ts, at(ts)) if ts < tau else None
 
     # -- outputs ----------------------------------------------------------------------------------------------
+    def row(self, config, y, nxt, inputs, driven, outcome: int = RUNNING, outcome_t: float = 0.0) -> list:
+        """:meth:`values` of one state (floats), by the rigid dummy's scalar fast path where it applies (the
+        same bits: tests/test_core_fast_paths.py)."""
+        if driven:
+            return self.values(config, y, nxt, inputs, True, outcome, outcome_t)
+        return self.rigid.row(config, y, nxt, inputs[3], inputs[4], self.sigma0, outcome, outcome_t)
+
     def values(self, config, y, nxt, inputs, driven, outcome: int = RUNNING, outcome_t: float = 0.0) -> list:
         """Output values of a state in table order (interface units; rigid: ``y`` may hold arrays, vectorised)."""
         wx, wy = inputs[3], inputs[4]

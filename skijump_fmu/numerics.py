@@ -73,7 +73,11 @@ def hermite(t, ta, ya, fa, tb, yb, fb):
     x3 = x2 * x
     h00, h10, h01, h11 = 2 * x3 - 3 * x2 + 1, (x3 - 2 * x2 + x) * dt, 3 * x2 - 2 * x3, (x3 - x2) * dt
     if isinstance(ya, tuple):
-        return tuple(h00 * a + h10 * b + h01 * c + h11 * e for a, b, c, e in zip(ya, fa, yb, fb))
+        if len(ya) == 3:  # the rigid dummy's state, at every communication point of the FMU: unrolled
+            (a0, a1, a2), (b0, b1, b2), (c0, c1, c2), (e0, e1, e2) = ya, fa, yb, fb
+            return (h00 * a0 + h10 * b0 + h01 * c0 + h11 * e0, h00 * a1 + h10 * b1 + h01 * c1 + h11 * e1,
+                    h00 * a2 + h10 * b2 + h01 * c2 + h11 * e2)
+        return tuple([h00 * a + h10 * b + h01 * c + h11 * e for a, b, c, e in zip(ya, fa, yb, fb)])
     return h00 * ya + h10 * fa + h01 * yb + h11 * fb
 
 
@@ -83,6 +87,25 @@ def rk4_tuple(f, y: tuple, h: float, k1: tuple) -> tuple:
     k3 = f(tuple(a + 0.5 * h * b for a, b in zip(y, k2)))
     k4 = f(tuple(a + h * b for a, b in zip(y, k3)))
     return tuple(a + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4) for a, b1, b2, b3, b4 in zip(y, k1, k2, k3, k4))
+
+
+def rk4_slide(accel, y: tuple, h: float, k1: tuple) -> tuple:
+    """:func:`rk4_tuple` for ``y = (s, v, w)`` with ``dy/dt = (v, *accel(s, v))``: the same arithmetic, unrolled.
+
+    ``accel(s, v)`` returns ``(dv/dt, dw/dt)``; ``w`` (an integral, such as dissipated energy) feeds back into
+    nothing, so its intermediate stages are not formed. Bitwise equal to ``rk4_tuple`` on the same ``f``.
+    """
+    s, v, w = y
+    half = 0.5 * h
+    s2, v2 = s + half * k1[0], v + half * k1[1]
+    a2, p2 = accel(s2, v2)
+    s3, v3 = s + half * v2, v + half * a2
+    a3, p3 = accel(s3, v3)
+    s4, v4 = s + h * v3, v + h * a3
+    a4, p4 = accel(s4, v4)
+    sixth = h / 6.0
+    return (s + sixth * (k1[0] + 2.0 * v2 + 2.0 * v3 + v4), v + sixth * (k1[1] + 2.0 * a2 + 2.0 * a3 + a4),
+            w + sixth * (k1[2] + 2.0 * p2 + 2.0 * p3 + p4))
 
 
 def rk4_array(f, y, h: float, k1):

@@ -29,8 +29,6 @@ def test_readme_opens_with_the_two_commands():
 # The internal design notes are not shipped: no file may cite them. (Their names are assembled here so that this
 # file does not cite them itself.)
 INTERNAL_NOTES = tuple(f"{name}.md" for name in ("MODEL", "INTERFACE", "FMI_NOTES", "STYLE")) + ("../" + "shared",)
-#: Files owned by another branch that still cite the notes (remove each one here when it is changed).
-PENDING = ("harness/figures.py",)
 NOT_SCANNED = ("tests/references/",)  # stored results, not prose
 
 
@@ -62,16 +60,10 @@ def citations_of_the_notes(names) -> dict[str, list[str]]:
     return found
 
 
-def test_no_file_outside_the_pending_ones_cites_the_internal_notes():
-    names = [n for n in repository_files() if n not in PENDING]
-    assert len(names) > 50
+def test_no_file_cites_the_internal_notes():
+    names = repository_files()
+    assert len(names) > 50 and "README.md" in names and "harness/cli.py" in names  # every file is scanned
     assert citations_of_the_notes(names) == {}
-
-
-def test_the_pending_files_are_exactly_those_still_citing_the_notes():
-    """Every file is scanned: the only citations left are in the PENDING files, and each of them still has one
-    (so the list cannot go stale and hide a new citation)."""
-    assert sorted(citations_of_the_notes(repository_files())) == sorted(PENDING)
 
 
 # --- links -----------------------------------------------------------------------------------------------------
