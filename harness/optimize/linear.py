@@ -1,0 +1,172 @@
+"""The rigid dummy's run as the nominal trajectory, and the driven body linearised about it.
+
+Along the rigid dummy's run the driven body's joints hold the release posture with zero joint rates, and
+the joint moments are the rigid dummy's demand ``M_rigid(t)``. In absolute moment mode the driven body's
+joint accelerations are ``q_dd = B(x) (M - M_hold(x))``: zero whenever the applied moment equals the
+posture-holding moment. About the nominal, with ``dx = (joint angles - posture, joint rates)`` (rad, rad/s)
+and ``dM = M - M_rigid`` (N.m),
+
+    dx_dot = A(t) dx + [0; B(t)] dM,        dcop = C(t) dx + D(t) dM,
+
+with ``A``, ``B``, ``C``, ``D`` from central finite differences of the core's own dynamics
+(:meth:`skijump_fmu.driven.DrivenBody.kinetics`), and the discrete map over one communication step
+``h`` (moments held, as an FMU master holds them) from the truncated exponential series. The toe's motion
+is kept at the nominal: a joint excursion of a degree changes the speed by far less than the sampling.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.analysis import event_times
+from skijump_fmu import InrunModel, simulate
+from skijump_fmu.hill import STRAIGHT
+
+JOINTS = ("ankle", "knee", "hip")
+ANGLE_STEP = 1e-6  # rad (and rad/s): central differences; the dynamics are smooth in the joint state
+MOMENT_STEP = 1.0  # N.m: the accelerations and contact forces are affine in the applied moments
+
+
+@dataclass
+class Nominal:
+    """The rigid dummy's run, sampled at the communication points up to the take-off row.
+
+    Attributes: ``time`` (s), ``sigma`` toe coordinate from E1 (m), ``speed`` (m/s), ``wind`` (N, 2) (m/s),
+    ``moments`` (N, 3) rigid demand (N.m), ``cop`` CoP from the toe (m), ``posture`` (3,) (rad),
+    ``events`` (E1, back_E1, E2, back_E2, edge, takeoff times, s), ``result`` the full rigid result.
+    """
+
+    parameters: dict
+    step: float
+    time: np.ndarray
+    sigma: np.ndarray
+    speed: np.ndarray
+    wind: np.ndarray
+    moments: np.ndarray
+    cop: np.ndarray
+    posture: np.ndarray
+    events: dict
+    result: np.ndarray
+
+
+def nominal_run(parameters: dict, step: float = 1e-3, stop_time: float = 12.0) -> Nominal:
+    """The rigid dummy (offset mode, zero offsets) through the core at communication step ``step`` (s).
+
+    Raises:
+        ValueError: the rigid dummy does not take off by ``stop_time`` (the optimiser needs a take-off).
+    """
+    p = {**parameters, "moment_mode": 0, "driven": 0}
+    res = simulate(p, stop_time, step)
+    if int(res["outcome"][-1]) != 1:
+        raise ValueError(f"the rigid dummy does not take off by {stop_time:g} s (outcome {int(res['outcome'][-1])})")
+    ev = event_times(res)
+    last = int(np.flatnonzero(res["outcome"] != 0)[0])  # the first row at or after take-off
+    r = res[:last + 1]
+    model = InrunModel(**p)
+    model.initialize()
+    wind = np.column_stack([np.full(len(r), float(p.get("wind_x", 0.0))), np.full(len(r), float(p.get("wind_y", 0.0)))])
+    return Nominal(dict(parameters), float(step), r["time"].copy(), r["distance"] + model.engine.sigma0,
+                   r["speed"].copy(), wind, np.column_stack([r[f"{j}_moment"] for j in JOINTS]),
+                   r["cop_from_toe"].copy(), np.array(model.engine.posture), ev, res)
+
+
+def config_at(events, sigma: float) -> tuple[int, int]:
+    """The contact configuration ``(toe_piece, back_piece)`` with the toe at ``sigma`` (m)."""
+    config = [STRAIGHT, STRAIGHT]
+    for e in events:
+        if e.piece is not None and sigma >= e.sigma:
+            config[e.contact] = e.piece
+    return tuple(config)
+
+
+@dataclass
+class Linearisation:
+    """Discrete deviation dynamics per communication step k (arrays over k): ``dx_{k+1} = Phi_k dx_k +
+    Gamma_k dM_k``; contact ``cop_k = cop0_k + C_k dx_k + D_k dM``; ``B_k`` the continuous input matrix."""
+
+    phi: np.ndarray  # (N, 6, 6)
+    gamma: np.ndarray  # (N, 6, 3)
+    c_cop: np.ndarray  # (N, 6) m/rad, m/(rad/s)
+    d_cop: np.ndarray  # (N, 3) m/N.m
+    b: np.ndarray  # (N, 3, 3) rad/s^2 per N.m
+
+
+def _cop(k, length):
+    return length * k.nb / (k.nf + k.nb)
+
+
+def _sample(driven, config, sigma, speed, posture, wind, length):
+    """Continuous ``A`` (3x6 joint rows), ``B`` (3x3), ``C`` (6), ``D`` (3) at one nominal sample."""
+    q0 = (sigma, *posture)
+    qd0 = (speed, 0.0, 0.0, 0.0)
+    hold = driven.kinetics(config, q0, qd0, (0.0, 0.0, 0.0), wind[0], wind[1], True).tau
+    a, c = np.zeros((3, 6)), np.zeros(6)
+    for i in range(6):
+        plus, minus = list(q0 + qd0), list(q0 + qd0)
+        slot = 1 + i if i < 3 else 5 + (i - 3)
+        plus[slot] += ANGLE_STEP
+        minus[slot] -= ANGLE_STEP
+        kp = driven.kinetics(config, plus[:4], plus[4:], hold, wind[0], wind[1], False)
+        km = driven.kinetics(config, minus[:4], minus[4:], hold, wind[0], wind[1], False)
+        a[:, i] = (np.array(kp.qdd[1:]) - np.array(km.qdd[1:])) / (2 * ANGLE_STEP)
+        c[i] = (_cop(kp, length) - _cop(km, length)) / (2 * ANGLE_STEP)
+    k0 = driven.kinetics(config, q0, qd0, hold, wind[0], wind[1], False)
+    b, d = np.zeros((3, 3)), np.zeros(3)
+    for j in range(3):
+        tau = list(hold)
+        tau[j] += MOMENT_STEP
+        kj = driven.kinetics(config, q0, qd0, tau, wind[0], wind[1], False)
+        b[:, j] = (np.array(kj.qdd[1:]) - np.array(k0.qdd[1:])) / MOMENT_STEP
+        d[j] = (_cop(kj, length) - _cop(k0, length)) / MOMENT_STEP
+    return a, b, c, d
+
+
+def linearise(nominal: Nominal, first: int, last: int) -> Linearisation:
+    """The deviation dynamics over samples ``first..last`` (inclusive) of ``nominal``."""
+    model = InrunModel(**{**nominal.parameters, "moment_mode": 1})
+    model.initialize()
+    engine = model.engine
+    driven, length, h = engine.driven, engine.body.contact_length, nominal.step
+    n = last - first + 1
+    ac = np.zeros((n, 6, 6))
+    bc = np.zeros((n, 6, 3))
+    ac[:, 0:3, 3:6] = np.eye(3)
+    c_cop, d_cop, b_all = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 3, 3))
+    for i, k in enumerate(range(first, last + 1)):
+        sigma = float(nominal.sigma[k])
+        config = config_at(engine.events, sigma)
+        a, b, c, d = _sample(driven, config, sigma, float(nominal.speed[k]), nominal.posture, nominal.wind[k],
+                             length)
+        ac[i, 3:6, :] = a
+        bc[i, 3:6, :] = b
+        c_cop[i], d_cop[i], b_all[i] = c, d, b
+    # zero-order hold over h: Phi = exp(A h), Gamma = int_0^h exp(A s) ds B (series to 4th order; |A| h << 1)
+    ah = ac * h
+    eye = np.broadcast_to(np.eye(6), ah.shape)
+    ah2 = ah @ ah
+    ah3 = ah2 @ ah
+    phi = eye + ah + ah2 / 2 + ah3 / 6 + ah3 @ ah / 24
+    gamma = (h * (eye + ah / 2 + ah2 / 6 + ah3 / 24)) @ bc
+    return Linearisation(phi, gamma, c_cop, d_cop, b_all)
+
+
+def lqr_gains(lin: Linearisation, angle_weight: float, rate_weight: float, moment_weight: float) -> np.ndarray:
+    """Time-varying discrete LQR gains ``K_k`` (N, 3, 6): ``dM = K dx`` stabilises the crouch.
+
+    Weights: per rad^2 of angle, per (rad/s)^2 of rate, per (N.m)^2 of moment (backward Riccati recursion).
+    """
+    q = np.diag([angle_weight] * 3 + [rate_weight] * 3)
+    r = moment_weight * np.eye(3)
+    p = q.copy()
+    gains = np.zeros((len(lin.phi), 3, 6))
+    for k in range(len(lin.phi) - 1, -1, -1):
+        f, g = lin.phi[k], lin.gamma[k]
+        gt_p = g.T @ p
+        kk = -np.linalg.solve(r + gt_p @ g, gt_p @ f)
+        gains[k] = kk
+        acl = f + g @ kk
+        p = q + kk.T @ r @ kk + acl.T @ p @ acl
+        p = 0.5 * (p + p.T)
+    return gains
