@@ -1,4 +1,4 @@
-"""Command line: ``python -m harness {list,validate,run,sweep,example} ...`` (also the ``skijump-harness`` script)."""
+"""Command line: ``python -m harness {list,validate,run,sweep,optimize,example} ...`` (``skijump-harness``)."""
 
 from __future__ import annotations
 
@@ -357,6 +357,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_export_opensim)
 
     _add_sweep_parsers(sub)
+
+    from harness.optimize.cli import add_parser as add_optimize_parser
+
+    add_optimize_parser(sub, _one_line_errors)
 
     p = sub.add_parser("example", help="worked sweep examples with plots")
     p.add_argument("name", choices=("gate", "wind"))

@@ -73,14 +73,17 @@ class PlannedAthlete(Controller):
 
 
 def run_on_core(parameters: dict, controller: Controller, stop_time: float, step: float = 1e-3,
-                progress=None) -> tuple[np.ndarray, np.ndarray]:
+                progress=None, inputs: dict | None = None) -> tuple[np.ndarray, np.ndarray]:
     """A closed-loop run on the core to the outcome (or ``stop_time``): ``(result, applied)``.
+
+    ``inputs``: constant inputs other than the moments (the wind, m/s), held throughout.
 
     ``result``: structured array, ``time`` and every output by name (as ``skijump_fmu.simulate``);
     ``applied``: (rows, 3) moment inputs set at each row's time (N.m); ``progress``: a tqdm bar or None.
     """
     model = InrunModel(**{**parameters, **controller.parameters})
     model.initialize()
+    model.inputs.update(inputs or {})
     names = interface.OUTPUT_NAMES
     n = int(round(stop_time / step)) + 1
     rows = np.full((n, len(names)), np.nan)
@@ -110,16 +113,20 @@ def run_on_core(parameters: dict, controller: Controller, stop_time: float, step
     return result, applied[:k + 1]
 
 
-def replay_inputs(result: np.ndarray, applied: np.ndarray) -> np.ndarray:
-    """The applied moments as an input signal (``time`` and the three moment inputs)."""
-    sig = np.zeros(len(result), dtype=[("time", float)] + [(n, float) for n in MOMENT_INPUTS])
+def replay_inputs(result: np.ndarray, applied: np.ndarray, inputs: dict | None = None) -> np.ndarray:
+    """The applied moments (and constant ``inputs``) as an input signal (``time`` first)."""
+    inputs = inputs or {}
+    sig = np.zeros(len(result), dtype=[("time", float)] + [(n, float) for n in (*MOMENT_INPUTS, *inputs)])
     sig["time"] = result["time"]
     for i, name in enumerate(MOMENT_INPUTS):
         sig[name] = applied[:, i]
+    for name, value in inputs.items():
+        sig[name] = value
     return sig
 
 
-def replay_on_fmu(parameters: dict, result: np.ndarray, applied: np.ndarray, fmu_path=None) -> np.ndarray:
+def replay_on_fmu(parameters: dict, result: np.ndarray, applied: np.ndarray, fmu_path=None,
+                  inputs: dict | None = None) -> np.ndarray:
     """The applied moments replayed open loop through the FMU (fmpy, absolute mode), to the outcome.
 
     Each input is set at its own communication point, where fmpy's interpolation returns the sample itself,
@@ -129,4 +136,4 @@ def replay_on_fmu(parameters: dict, result: np.ndarray, applied: np.ndarray, fmu
 
     stop = float(result["time"][-1])
     return backend.simulate({**parameters, "moment_mode": 1}, stop, float(result["time"][1] - result["time"][0]),
-                            replay_inputs(result, applied), fmu_path=fmu_path, backend="fmu")
+                            replay_inputs(result, applied, inputs), fmu_path=fmu_path, backend="fmu")

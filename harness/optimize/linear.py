@@ -35,10 +35,12 @@ class Nominal:
 
     Attributes: ``time`` (s), ``sigma`` toe coordinate from E1 (m), ``speed`` (m/s), ``wind`` (N, 2) (m/s),
     ``moments`` (N, 3) rigid demand (N.m), ``cop`` CoP from the toe (m), ``posture`` (3,) (rad),
-    ``events`` (E1, back_E1, E2, back_E2, edge, takeoff times, s), ``result`` the full rigid result.
+    ``events`` (E1, back_E1, E2, back_E2, edge, takeoff times, s), ``result`` the full rigid result,
+    ``inputs`` the constant inputs (wind_x, wind_y, m/s) of the run.
     """
 
     parameters: dict
+    inputs: dict
     step: float
     time: np.ndarray
     sigma: np.ndarray
@@ -51,14 +53,27 @@ class Nominal:
     result: np.ndarray
 
 
-def nominal_run(parameters: dict, step: float = 1e-3, stop_time: float = 12.0) -> Nominal:
+def nominal_run(parameters: dict, step: float = 1e-3, stop_time: float = 12.0, inputs: dict | None = None) -> Nominal:
     """The rigid dummy (offset mode, zero offsets) through the core at communication step ``step`` (s).
 
+    ``inputs``: constant wind inputs (``wind_x``, ``wind_y``, m/s); time-varying inputs are not supported.
+
     Raises:
-        ValueError: the rigid dummy does not take off by ``stop_time`` (the optimiser needs a take-off).
+        ValueError: the rigid dummy does not take off by ``stop_time`` (the optimiser needs a take-off), or an
+            input other than the wind.
     """
+    inputs = {k: float(v) for k, v in (inputs or {}).items()}
+    unknown = set(inputs) - {"wind_x", "wind_y"}
+    if unknown:
+        raise ValueError(f"optimize takes only constant wind inputs, not {', '.join(sorted(unknown))}")
     p = {**parameters, "moment_mode": 0, "driven": 0}
-    res = simulate(p, stop_time, step)
+    signal = None
+    if any(inputs.values()):
+        signal = np.zeros(2, dtype=[("time", float)] + [(k, float) for k in inputs])
+        signal["time"] = [0.0, stop_time]
+        for k, v in inputs.items():
+            signal[k] = v
+    res = simulate(p, stop_time, step, inputs=signal)
     if int(res["outcome"][-1]) != 1:
         raise ValueError(f"the rigid dummy does not take off by {stop_time:g} s (outcome {int(res['outcome'][-1])})")
     ev = event_times(res)
@@ -66,8 +81,8 @@ def nominal_run(parameters: dict, step: float = 1e-3, stop_time: float = 12.0) -
     r = res[:last + 1]
     model = InrunModel(**p)
     model.initialize()
-    wind = np.column_stack([np.full(len(r), float(p.get("wind_x", 0.0))), np.full(len(r), float(p.get("wind_y", 0.0)))])
-    return Nominal(dict(parameters), float(step), r["time"].copy(), r["distance"] + model.engine.sigma0,
+    wind = np.column_stack([np.full(len(r), inputs.get("wind_x", 0.0)), np.full(len(r), inputs.get("wind_y", 0.0))])
+    return Nominal(dict(parameters), inputs, float(step), r["time"].copy(), r["distance"] + model.engine.sigma0,
                    r["speed"].copy(), wind, np.column_stack([r[f"{j}_moment"] for j in JOINTS]),
                    r["cop_from_toe"].copy(), np.array(model.engine.posture), ev, res)
 

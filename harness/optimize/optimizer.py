@@ -55,7 +55,8 @@ def _run(pb: Problem, c: np.ndarray, stop_time: float, progress):
     ath = athlete_for(pb, c)
     if progress is not None:
         progress.reset(total=int(round(stop_time / pb.settings.step)))
-    result, applied = run_on_core(pb.nominal.parameters, ath, stop_time, pb.settings.step, progress)
+    result, applied = run_on_core(pb.nominal.parameters, ath, stop_time, pb.settings.step, progress,
+                                  pb.nominal.inputs)
     return result, applied, ath.clipped
 
 
@@ -86,15 +87,16 @@ def _shifted(pb: Problem, c: np.ndarray, result: np.ndarray, applied: np.ndarray
 
 
 def optimise(parameters: dict, settings: Settings | None = None, stop_time: float = 12.0, max_corrections: int = 2,
-             progress: bool = False) -> Optimum:
-    """Optimal moments for ``parameters`` (a scenario's, interface names and units); see :mod:`harness.optimize`."""
+             progress: bool = False, inputs: dict | None = None) -> Optimum:
+    """Optimal moments for ``parameters`` (a scenario's, interface names and units) and constant wind ``inputs``
+    (m/s); see :mod:`harness.optimize`."""
     from tqdm import tqdm
 
     s = settings or Settings()
     s.validate()
     clock = {}
     t0 = _time.perf_counter()
-    nominal = nominal_run(parameters, s.step, stop_time)
+    nominal = nominal_run(parameters, s.step, stop_time, inputs)
     pb = build(nominal, s)
     clock["linearise_s"] = _time.perf_counter() - t0
     bar = tqdm(desc="closed-loop run", unit="step", disable=not progress, leave=False)
@@ -134,7 +136,7 @@ def reactive_run(nominal: Nominal, s: Settings, anticipation: float = 0.0) -> tu
     """The reactive human-limited controller (:class:`HumanLimitedController`, its own gains) with the same caps."""
     ctrl = HumanLimitedController(RigidDemand.from_result(nominal.result), rate_cap=s.rate_cap,
                                   peak_moment=s.peak_moment, anticipation=anticipation)
-    return run_on_core(nominal.parameters, ctrl, float(nominal.time[-1]) + 0.05, s.step)
+    return run_on_core(nominal.parameters, ctrl, float(nominal.time[-1]) + 0.05, s.step, None, nominal.inputs)
 
 
 def judge(result: np.ndarray, moments: np.ndarray, nominal: Nominal, s: Settings) -> dict:

@@ -1,0 +1,56 @@
+"""One ``optimize`` session for a scenario: optimise, judge against the baselines, verify through the FMU, write."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from . import metrics, report
+from .optimizer import judge, optimise, reactive_run, warm_start_run
+from .plan import Settings
+
+
+def constant_inputs(scenario) -> dict:
+    """The scenario's constant inputs (m/s); time-varying ones are refused (ValueError)."""
+    varying = [k for k, v in scenario.inputs.items() if isinstance(v, tuple)]
+    if varying:
+        raise ValueError(f"optimize: time-varying inputs are not supported ({', '.join(varying)} in "
+                         f"{scenario.name}); use a scenario with constant wind")
+    return {k: float(v) for k, v in scenario.inputs.items()}
+
+
+def optimise_scenario(scenario, settings: Settings, outdir: Path | None, fmu_path=None, backend_name=None,
+                      max_corrections: int = 2, figures: bool = True, progress: bool = False) -> dict:
+    """Optimise ``scenario`` and (if ``outdir``) write its outputs; return the summary plus details."""
+    from harness import backend
+
+    inputs = constant_inputs(scenario)
+    t0 = time.perf_counter()
+    opt = optimise(scenario.parameters, settings, max(scenario.stop_time, 12.0), max_corrections, progress, inputs)
+    nom = opt.nominal
+    optimal = judge(opt.result, opt.applied, nom, settings)
+    reactive, reactive_applied = reactive_run(nom, settings)
+    reactive_m = judge(reactive, reactive_applied, nom, settings)
+    warm, warm_applied, warm_clipped = warm_start_run(opt)
+    warm_m = judge(warm, warm_applied, nom, settings)
+    rigid_m = judge(nom.result, metrics.moments_of(nom.result), nom, settings)
+    elapsed = time.perf_counter() - t0
+    fmu = None
+    verified = opt.result
+    if backend.backend_name(backend_name) == "fmu":
+        from .athlete import replay_on_fmu
+
+        verified = replay_on_fmu(scenario.parameters, opt.result, opt.applied, fmu_path, inputs)
+        fmu = report.fmu_gap(verified, opt.result)
+    doc = report.summary(optimal, reactive_m, settings.rate_cap)
+    details = {
+        "scenario": scenario.name, "settings": vars(settings), "optimal": optimal, "reactive": reactive_m,
+        "warm_start": {**warm_m, "limiter_steps": warm_clipped}, "rigid_dummy_zero_offsets": rigid_m,
+        "limiter_steps": opt.clipped, "qp": opt.qp, "timings_s": {**opt.timings, "with_baselines": elapsed},
+        "closed_loop_runs": opt.closed_loop_runs + 2, "knots": len(opt.problem.knots),
+        "linearised_samples": len(nom.time) - opt.problem.first, "fmu_replay": fmu,
+        "e1_step_rigid": metrics.e1_steps(nom), "events": nom.events,
+    }
+    if outdir is not None:
+        report.write(Path(outdir), scenario.name, verified, opt, doc, details, figures, reactive)
+    return {**doc, "reactive_cost": reactive_m["cost"], "fmu": fmu, "details": details, "optimum": opt}
