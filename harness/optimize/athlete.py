@@ -30,12 +30,18 @@ class PlannedAthlete(Controller):
         time: sample times (s) of ``feedforward`` (N,) and ``gains``.
         feedforward: (N, 3) moments (N.m). gains: (N, 3, 6) on (angle deviations, rates) in rad, rad/s.
         posture: (3,) release posture (rad). rate_cap, peak_moment: per joint (N.m/s, N.m).
+        distance: (N,) the nominal's distance travelled at each sample (m): schedule the plan by distance.
     """
 
     parameters = {"moment_mode": 1}
 
-    def __init__(self, time, feedforward, gains, posture, rate_cap, peak_moment):
+    def __init__(self, time, feedforward, gains, posture, rate_cap, peak_moment, distance=None):
         self.time = np.asarray(time, float)
+        self.distance = None
+        if distance is not None:  # strictly increasing (the rigid dummy starts at rest: drop repeated zeros)
+            d = np.asarray(distance, float)
+            keep = np.concatenate([[True], np.diff(d) > 0])
+            self.distance, self._index = d[keep], np.flatnonzero(keep).astype(float)
         self.feedforward = np.asarray(feedforward, float)
         self.gains = np.asarray(gains, float)
         self.posture = np.asarray(posture, float)
@@ -51,13 +57,25 @@ class PlannedAthlete(Controller):
         self._last = None
         self._t_last = float(t0)
 
+    def _where(self, t: float, outputs) -> float:
+        """Fractional sample index of the plan for this instant: by distance travelled if the plan has a
+        distance schedule (the curve is at a place: a body a few centimetres behind the nominal must meet E1
+        where it is, not when the nominal was there), else by time."""
+        if self.distance is None:
+            return (t - self.time[0]) / self.step
+        return float(np.interp(float(outputs["distance"]), self.distance, self._index))
+
     def wanted(self, t: float, outputs) -> np.ndarray:
-        """``p + K dx`` at ``t`` (N.m), from outputs in interface units (deg, deg/s)."""
-        k = min(int(round((t - self.time[0]) / self.step)), len(self.time) - 1)
+        """``p + K dx`` at ``t`` (N.m), from outputs in interface units (deg, deg/s, m)."""
+        x = min(max(self._where(t, outputs), 0.0), len(self.time) - 1.0)
+        k0 = min(int(x), len(self.time) - 2)
+        w = x - k0
+        p = (1.0 - w) * self.feedforward[k0] + w * self.feedforward[k0 + 1]
+        k = k0 + int(w >= 0.5)
         dx = np.array([float(outputs[f"{j}_angle"]) * _DEG for j in JOINTS]
                       + [float(outputs[f"{j}_rate"]) * _DEG for j in JOINTS])
         dx[:3] -= self.posture
-        return self.feedforward[k] + self.gains[k] @ dx
+        return p + self.gains[k] @ dx
 
     def __call__(self, t, outputs):
         m = self.wanted(t, outputs)

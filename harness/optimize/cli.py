@@ -51,6 +51,7 @@ def add_parser(sub, one_line_errors) -> argparse.ArgumentParser:
         "optimize", help="optimal human-limited joint moments for dynamic balance (docs/athlete.md)"))
     p.add_argument("scenario", help="shipped scenario name or TOML file (e.g. k120-hrs)")
     p.add_argument("--out", help="output directory (default ./results/optimize-<scenario>)")
+    p.add_argument("--set", action="append", metavar="NAME=VALUE", help="override a parameter or constant input")
     d = Settings()
     for j in JOINTS:
         p.add_argument(f"--{j}-rate-cap", type=_positive, default=RATE_CAP[j], metavar="N.m/s",

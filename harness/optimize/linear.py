@@ -6,10 +6,11 @@ joint accelerations are ``q_dd = B(x) (M - M_hold(x))``: zero whenever the appli
 posture-holding moment. About the nominal, with ``dx = (joint angles - posture, joint rates)`` (rad, rad/s)
 and ``dM = M - M_rigid`` (N.m),
 
-    dx_dot = A(t) dx + [0; B(t)] dM,        dcop = C(t) dx + D(t) dM,
+    dx_dot = A(t) dx + [0; B(t)] dM,        d(N_f, N_b) = C(t) dx + D(t) dM,
 
 with ``A``, ``B``, ``C``, ``D`` from central finite differences of the core's own dynamics
-(:meth:`skijump_fmu.driven.DrivenBody.kinetics`), and the discrete map over one communication step
+(:meth:`skijump_fmu.driven.DrivenBody.kinetics`; the contact forces are exactly affine in the moments, the CoP,
+their ratio, is not: it is judged through them), and the discrete map over one communication step
 ``h`` (moments held, as an FMU master holds them) from the truncated exponential series. The toe's motion
 is kept at the nominal: a joint excursion of a degree changes the speed by far less than the sampling.
 """
@@ -34,7 +35,8 @@ class Nominal:
     """The rigid dummy's run, sampled at the communication points up to the take-off row.
 
     Attributes: ``time`` (s), ``sigma`` toe coordinate from E1 (m), ``speed`` (m/s), ``wind`` (N, 2) (m/s),
-    ``moments`` (N, 3) rigid demand (N.m), ``cop`` CoP from the toe (m), ``posture`` (3,) (rad),
+    ``moments`` (N, 3) rigid demand (N.m), ``cop`` CoP from the toe (m), ``normal`` (N, 2) front and back
+    normal forces (N), ``contact_length`` (m), ``posture`` (3,) (rad),
     ``events`` (E1, back_E1, E2, back_E2, edge, takeoff times, s), ``result`` the full rigid result,
     ``inputs`` the constant inputs (wind_x, wind_y, m/s) of the run.
     """
@@ -48,6 +50,8 @@ class Nominal:
     wind: np.ndarray
     moments: np.ndarray
     cop: np.ndarray
+    normal: np.ndarray
+    contact_length: float
     posture: np.ndarray
     events: dict
     result: np.ndarray
@@ -84,7 +88,8 @@ def nominal_run(parameters: dict, step: float = 1e-3, stop_time: float = 12.0, i
     wind = np.column_stack([np.full(len(r), inputs.get("wind_x", 0.0)), np.full(len(r), inputs.get("wind_y", 0.0))])
     return Nominal(dict(parameters), inputs, float(step), r["time"].copy(), r["distance"] + model.engine.sigma0,
                    r["speed"].copy(), wind, np.column_stack([r[f"{j}_moment"] for j in JOINTS]),
-                   r["cop_from_toe"].copy(), np.array(model.engine.posture), ev, res)
+                   r["cop_from_toe"].copy(), np.column_stack([r["normal_force_front"], r["normal_force_back"]]),
+                   float(model.engine.body.contact_length), np.array(model.engine.posture), ev, res)
 
 
 def config_at(events, sigma: float) -> tuple[int, int]:
@@ -99,25 +104,25 @@ def config_at(events, sigma: float) -> tuple[int, int]:
 @dataclass
 class Linearisation:
     """Discrete deviation dynamics per communication step k (arrays over k): ``dx_{k+1} = Phi_k dx_k +
-    Gamma_k dM_k``; contact ``cop_k = cop0_k + C_k dx_k + D_k dM``; ``B_k`` the continuous input matrix."""
+    Gamma_k dM_k``; normal forces ``(N_f, N_b)_k = N0_k + C_k dx_k + D_k dM``; ``B_k`` the continuous input matrix."""
 
     phi: np.ndarray  # (N, 6, 6)
     gamma: np.ndarray  # (N, 6, 3)
-    c_cop: np.ndarray  # (N, 6) m/rad, m/(rad/s)
-    d_cop: np.ndarray  # (N, 3) m/N.m
+    c_normal: np.ndarray  # (N, 2, 6) N/rad, N/(rad/s)
+    d_normal: np.ndarray  # (N, 2, 3) N/N.m
     b: np.ndarray  # (N, 3, 3) rad/s^2 per N.m
 
 
-def _cop(k, length):
-    return length * k.nb / (k.nf + k.nb)
+def _normal(k):
+    return np.array([k.nf, k.nb])
 
 
-def _sample(driven, config, sigma, speed, posture, wind, length):
-    """Continuous ``A`` (3x6 joint rows), ``B`` (3x3), ``C`` (6), ``D`` (3) at one nominal sample."""
+def _sample(driven, config, sigma, speed, posture, wind):
+    """Continuous ``A`` (3x6 joint rows), ``B`` (3x3), ``C`` (2x6), ``D`` (2x3) at one nominal sample."""
     q0 = (sigma, *posture)
     qd0 = (speed, 0.0, 0.0, 0.0)
     hold = driven.kinetics(config, q0, qd0, (0.0, 0.0, 0.0), wind[0], wind[1], True).tau
-    a, c = np.zeros((3, 6)), np.zeros(6)
+    a, c = np.zeros((3, 6)), np.zeros((2, 6))
     for i in range(6):
         plus, minus = list(q0 + qd0), list(q0 + qd0)
         slot = 1 + i if i < 3 else 5 + (i - 3)
@@ -126,15 +131,15 @@ def _sample(driven, config, sigma, speed, posture, wind, length):
         kp = driven.kinetics(config, plus[:4], plus[4:], hold, wind[0], wind[1], False)
         km = driven.kinetics(config, minus[:4], minus[4:], hold, wind[0], wind[1], False)
         a[:, i] = (np.array(kp.qdd[1:]) - np.array(km.qdd[1:])) / (2 * ANGLE_STEP)
-        c[i] = (_cop(kp, length) - _cop(km, length)) / (2 * ANGLE_STEP)
+        c[:, i] = (_normal(kp) - _normal(km)) / (2 * ANGLE_STEP)
     k0 = driven.kinetics(config, q0, qd0, hold, wind[0], wind[1], False)
-    b, d = np.zeros((3, 3)), np.zeros(3)
+    b, d = np.zeros((3, 3)), np.zeros((2, 3))
     for j in range(3):
         tau = list(hold)
         tau[j] += MOMENT_STEP
         kj = driven.kinetics(config, q0, qd0, tau, wind[0], wind[1], False)
         b[:, j] = (np.array(kj.qdd[1:]) - np.array(k0.qdd[1:])) / MOMENT_STEP
-        d[j] = (_cop(kj, length) - _cop(k0, length)) / MOMENT_STEP
+        d[:, j] = (_normal(kj) - _normal(k0)) / MOMENT_STEP
     return a, b, c, d
 
 
@@ -143,20 +148,19 @@ def linearise(nominal: Nominal, first: int, last: int) -> Linearisation:
     model = InrunModel(**{**nominal.parameters, "moment_mode": 1})
     model.initialize()
     engine = model.engine
-    driven, length, h = engine.driven, engine.body.contact_length, nominal.step
+    driven, h = engine.driven, nominal.step
     n = last - first + 1
     ac = np.zeros((n, 6, 6))
     bc = np.zeros((n, 6, 3))
     ac[:, 0:3, 3:6] = np.eye(3)
-    c_cop, d_cop, b_all = np.zeros((n, 6)), np.zeros((n, 3)), np.zeros((n, 3, 3))
+    c_n, d_n, b_all = np.zeros((n, 2, 6)), np.zeros((n, 2, 3)), np.zeros((n, 3, 3))
     for i, k in enumerate(range(first, last + 1)):
         sigma = float(nominal.sigma[k])
         config = config_at(engine.events, sigma)
-        a, b, c, d = _sample(driven, config, sigma, float(nominal.speed[k]), nominal.posture, nominal.wind[k],
-                             length)
+        a, b, c, d = _sample(driven, config, sigma, float(nominal.speed[k]), nominal.posture, nominal.wind[k])
         ac[i, 3:6, :] = a
         bc[i, 3:6, :] = b
-        c_cop[i], d_cop[i], b_all[i] = c, d, b
+        c_n[i], d_n[i], b_all[i] = c, d, b
     # zero-order hold over h: Phi = exp(A h), Gamma = int_0^h exp(A s) ds B (series to 4th order; |A| h << 1)
     ah = ac * h
     eye = np.broadcast_to(np.eye(6), ah.shape)
@@ -164,7 +168,7 @@ def linearise(nominal: Nominal, first: int, last: int) -> Linearisation:
     ah3 = ah2 @ ah
     phi = eye + ah + ah2 / 2 + ah3 / 6 + ah3 @ ah / 24
     gamma = (h * (eye + ah / 2 + ah2 / 6 + ah3 / 24)) @ bc
-    return Linearisation(phi, gamma, c_cop, d_cop, b_all)
+    return Linearisation(phi, gamma, c_n, d_n, b_all)
 
 
 def lqr_gains(lin: Linearisation, angle_weight: float, rate_weight: float, moment_weight: float) -> np.ndarray:

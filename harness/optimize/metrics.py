@@ -34,8 +34,9 @@ def balance_cost(result: np.ndarray, nominal: Nominal, s: Settings, parts: bool 
 
     Before that, on the straight, every candidate holds the release posture and shares the rigid dummy's
     slow CoP drift (about 1.5 cm over the straight, with the growing drag), which no moment plan changes.
-    The CoP reference is the rigid dummy's CoP at the window's start; posture deviations are from the release
-    posture. With ``parts`` the posture, CoP and effort terms come back separately too.
+    The CoP reference is the rigid dummy's CoP at the window's start, its excursion weighted by the normal force
+    over the rigid dummy's at the same sample (:mod:`.plan`); posture deviations are from the release posture.
+    With ``parts`` the posture, CoP and effort terms come back separately too.
     """
     r = window(result, nominal, s)
     h = nominal.step
@@ -43,7 +44,10 @@ def balance_cost(result: np.ndarray, nominal: Nominal, s: Settings, parts: bool 
     cop_ref = float(nominal.cop[k_ref])
     start = {j: float(live(result)[f"{j}_angle"][0]) for j in JOINTS}
     posture = h * sum(float(np.sum(((r[f"{j}_angle"] - start[j]) / s.angle_scale) ** 2)) for j in JOINTS)
-    cop = h * float(np.sum(((r["cop_from_toe"] - cop_ref) / s.cop_scale) ** 2))
+    n = min(len(r), len(nominal.time) - k_ref)
+    n_rigid = nominal.normal[k_ref:k_ref + n].sum(axis=1)
+    weighted = (r["cop_from_toe"][:n] - cop_ref) * r["normal_force"][:n] / n_rigid
+    cop = h * float(np.sum((weighted / s.cop_scale) ** 2))
     effort = h * s.rate_weight * sum(float(np.sum((np.diff(r[f"{j}_moment"]) / h / s.rate_cap[j]) ** 2))
                                      for j in JOINTS)
     total = posture + cop + effort

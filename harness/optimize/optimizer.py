@@ -48,7 +48,7 @@ def full_gains(pb: Problem) -> np.ndarray:
 def athlete_for(pb: Problem, c: np.ndarray) -> PlannedAthlete:
     s = pb.settings
     return PlannedAthlete(pb.nominal.time, feedforward(pb, c), full_gains(pb), pb.nominal.posture, s.rate_cap,
-                          s.peak_moment)
+                          s.peak_moment, pb.nominal.result["distance"][:len(pb.nominal.time)])
 
 
 def _run(pb: Problem, c: np.ndarray, stop_time: float, progress):

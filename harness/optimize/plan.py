@@ -8,12 +8,16 @@ plan is a feed-forward plus the posture feedback that keeps it honest.
 
 Over the linearised closed loop, ``dx``, ``M`` and the CoP are affine in the knots, so the cost
 
-    J = h sum_k [ sum_j (dtheta_jk / theta_s)^2 + ((cop_k - cop_ref) / cop_s)^2
-                  + w_rate sum_j (dM_jk/dt / R_j)^2 ]
+    J = h sum_k [ sum_j (dtheta_jk / theta_s)^2 + (e_k / cop_s)^2 + w_rate sum_j (dM_jk/dt / R_j)^2 ],
+    e_k = (cop_k - cop_ref) N_k / N_rigid,k = (L N_b,k - cop_ref N_k) / N_rigid,k
 
-(``cop_ref`` the CoP on the straight at the window's start; scales in :class:`Settings`) is a linear
-least-squares cost, and the caps ``|dM_j/dt| <= R_j`` and ``|M_j| <= M_max,j`` at every sample are linear
-inequalities: one convex QP (:mod:`.qp`).
+(``cop_ref`` the CoP on the straight at the window's start, ``N`` the normal force; scales in
+:class:`Settings`) is a linear least-squares cost. ``e`` is the CoP excursion weighted by the load: the
+moment of the normal force about the straight's CoP, per newton of the rigid dummy's normal force. It is the
+CoP excursion itself wherever the normal force is the rigid dummy's, and unlike the CoP (a ratio of forces)
+it is affine in the moments, so the QP's prediction of it is as good as its prediction of the forces. The
+caps ``|dM_j/dt| <= R_j`` and ``|M_j| <= M_max,j`` at every sample are linear inequalities: one convex
+QP (:mod:`.qp`).
 """
 
 from __future__ import annotations
@@ -27,6 +31,11 @@ from skijump_fmu.human import PEAK_MOMENT, RATE_CAP
 
 from .linear import JOINTS, Linearisation, Nominal, linearise, lqr_gains
 from .qp import solve_qp
+
+#: The posture feedback's LQR scales: angle (deg), joint rate (deg/s) and moment (N.m) deviations of equal cost.
+#: Stiff enough to beat the crouch's instability (about 9.5 /s) with margin, soft enough that the small
+#: differences between the linear prediction and the nonlinear body move the moment by little.
+FEEDBACK_SCALES = (0.1, 2.0, 10.0)
 
 
 @dataclass
@@ -66,7 +75,8 @@ class Settings:
 
 
 def knot_times(nominal: Nominal, s: Settings) -> np.ndarray:
-    """Knot times (s): fine around E1 and from E2 - fine_span to take-off, coarse between, on the sample grid."""
+    """Knot times (s): fine around E1 and from E2 - fine_span to take-off, coarse between, and at every contact
+    event, on the sample grid."""
     ev, h = nominal.events, nominal.step
     t0, t_end = ev["E1"] - s.lead, float(nominal.time[-1])
     fine = [(ev["E1"] - s.fine_span, ev["E1"] + s.fine_span), (ev["E2"] - s.fine_span, t_end)]
@@ -75,6 +85,9 @@ def knot_times(nominal: Nominal, s: Settings) -> np.ndarray:
         in_fine = any(a - 1e-9 <= t < b for a, b in fine)
         t = min(t + (s.fine_spacing if in_fine else s.coarse_spacing), t_end)
         times.append(t)
+    # The rigid demand jumps where a contact passes a curvature jump; the plan's slope must be free to jump there
+    # too (the feedback's rate term jumps with the demand), so those instants are knots as well.
+    times += [ev[key] for key in ("E1", "back_E1", "E2", "back_E2") if t0 < ev[key] < t_end]
     grid = np.unique(np.round(np.array(times) / h) * h)
     return grid[grid >= max(nominal.time[0] + h, 0.0)]
 
@@ -100,7 +113,7 @@ class Problem:
     gains: np.ndarray  # (N, 3, 6)
     x: tuple  # dx: (const (N, 6), matrix (N, 6, nc))
     moment: tuple  # M: (const (N, 3), matrix (N, 3, nc))
-    cop: tuple  # (const (N,), matrix (N, nc))
+    cop: tuple  # the load-weighted CoP excursion e (m): (const (N,), matrix (N, nc))
     cop_ref: float
 
 
@@ -113,9 +126,9 @@ def build(nominal: Nominal, s: Settings) -> Problem:
         raise ValueError(f"the window starts {s.lead:g} s before E1, before the release: shorten --lead")
     last = len(nominal.time) - 1
     lin = linearise(nominal, first, last)
-    deg = math.radians(1.0)
-    gains = lqr_gains(lin, angle_weight=1.0 / (0.1 * deg) ** 2, rate_weight=1.0 / (2.0 * deg) ** 2,
-                      moment_weight=1.0 / 10.0 ** 2)
+    angle, rate, moment = FEEDBACK_SCALES
+    gains = lqr_gains(lin, angle_weight=1.0 / math.radians(angle) ** 2, rate_weight=1.0 / math.radians(rate) ** 2,
+                      moment_weight=1.0 / moment ** 2)
     knots = knot_times(nominal, s)
     t = nominal.time[first:]
     basis = hat_basis(t, knots)
@@ -138,13 +151,19 @@ def build(nominal: Nominal, s: Settings) -> Problem:
         dmc, dmm = mc[k] - m_rigid[k], mm[k]
         f, g = lin.phi[k], lin.gamma[k]
         cur_c, cur_m = f @ cur_c + g @ dmc, f @ cur_m + g @ dmm
-    cop0 = nominal.cop[first:]
-    # row k of a result holds the CoP of x_k under the moments of the step before
-    dmc_prev = np.vstack([np.zeros((1, 3)), mc[:-1] - m_rigid[:-1]])
+    # row k of a result holds the forces of x_k under the moments applied over the step before it, while the
+    # rigid dummy's there are under its own moment at t_k: dM = M_{k-1} - M_rigid,k
+    dmc_prev = np.vstack([np.zeros((1, 3)), mc[:-1] - m_rigid[1:]])
     dmm_prev = np.concatenate([np.zeros((1, 3, nc)), mm[:-1]], axis=0)
-    copc = cop0 + np.einsum("ki,ki->k", lin.c_cop, xc) + np.einsum("kj,kj->k", lin.d_cop, dmc_prev)
-    copm = np.einsum("ki,kic->kc", lin.c_cop, xm) + np.einsum("kj,kjc->kc", lin.d_cop, dmm_prev)
-    return Problem(nominal, s, first, knots, lin, gains, (xc, xm), (mc, mm), (copc, copm), float(nominal.cop[first]))
+    nc0 = nominal.normal[first:] + np.einsum("kfi,ki->kf", lin.c_normal, xc) + np.einsum("kfj,kj->kf", lin.d_normal,
+                                                                                          dmc_prev)
+    nm = np.einsum("kfi,kic->kfc", lin.c_normal, xm) + np.einsum("kfj,kjc->kfc", lin.d_normal, dmm_prev)
+    cop_ref = float(nominal.cop[first])
+    weights = np.array([-cop_ref, nominal.contact_length - cop_ref])  # e N_rigid = (L - ref) N_b - ref N_f
+    n_rigid = nominal.normal[first:].sum(axis=1)
+    copc = (nc0 @ weights) / n_rigid
+    copm = np.einsum("kfc,f->kc", nm, weights) / n_rigid[:, None]
+    return Problem(nominal, s, first, knots, lin, gains, (xc, xm), (mc, mm), (copc, copm), cop_ref)
 
 
 def cost_rows(pb: Problem) -> tuple[np.ndarray, np.ndarray]:
@@ -155,7 +174,7 @@ def cost_rows(pb: Problem) -> tuple[np.ndarray, np.ndarray]:
     mc, mm = pb.moment
     copc, copm = pb.cop
     w = math.sqrt(h)
-    parts_r = [w * xc[:, :3].T.reshape(-1) / deg, w * (copc - pb.cop_ref) / s.cop_scale]
+    parts_r = [w * xc[:, :3].T.reshape(-1) / deg, w * copc / s.cop_scale]
     parts_s = [w * xm[:, :3, :].transpose(1, 0, 2).reshape(-1, xm.shape[2]) / deg, w * copm / s.cop_scale]
     if s.rate_weight > 0:
         for j, name in enumerate(JOINTS):
