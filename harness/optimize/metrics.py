@@ -15,6 +15,7 @@ from .linear import JOINTS, Nominal
 from .plan import Settings
 
 ANTICIPATION_FRACTION = 0.05  # the moment has started to change once it has moved 5 % of its E1 step
+MIN_STEP = 5.0  # N.m: a smaller rigid step at a curve end is no step to anticipate
 
 
 def live(result: np.ndarray) -> np.ndarray:
@@ -65,28 +66,33 @@ def max_rate(moments: np.ndarray, step: float) -> dict[str, float]:
     return {j: float(np.max(np.abs(np.diff(moments[:, i])))) / step for i, j in enumerate(JOINTS)}
 
 
-def e1_steps(nominal: Nominal) -> dict[str, float]:
-    """The rigid dummy's E1 step per joint (N.m): after the transition (back contact on the curve + 50 ms)
-    minus just before the toe reaches E1 (10 ms)."""
+def event_steps(nominal: Nominal, event: str = "E1") -> dict[str, float]:
+    """The rigid dummy's step per joint at a curve end (N.m): after the transition (the back contact past the
+    event + 50 ms) minus just before the toe reaches it (10 ms)."""
     ev, t = nominal.events, nominal.time
-    before = int(np.searchsorted(t, ev["E1"] - 0.01))
-    after = int(np.searchsorted(t, ev["back_E1"] + 0.05))
+    before = int(np.searchsorted(t, ev[event] - 0.01))
+    after = min(int(np.searchsorted(t, ev[f"back_{event}"] + 0.05)), len(t) - 1)
     return {j: float(nominal.moments[after, i] - nominal.moments[before, i]) for i, j in enumerate(JOINTS)}
 
 
-def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, search_from: float) -> dict[str, float]:
-    """How long before the toe reaches E1 each joint's moment starts to change (ms; negative: after E1).
+def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, search_from: float,
+                    event: str = "E1") -> dict[str, float]:
+    """How long before the toe reaches ``event`` each joint's moment starts to change (ms; negative: after it).
 
     "Starts to change": the first time from ``search_from`` (s) on at which the moment departs from the rigid
-    dummy's demand by more than 5 % of the rigid E1 step (the demand itself drifts slowly on the straight).
+    dummy's demand by more than 5 % of the rigid step there (the demand itself drifts slowly on the straight).
+    NaN where the rigid step is below ``MIN_STEP`` (the FIS cubic's E1, where the curvature starts from 0).
     """
-    steps = e1_steps(nominal)
+    steps = event_steps(nominal, event)
     out = {}
     n = min(len(time), len(nominal.time))
     for i, j in enumerate(JOINTS):
+        if abs(steps[j]) < MIN_STEP:
+            out[j] = math.nan
+            continue
         dev = np.abs(moments[:n, i] - nominal.moments[:n, i])
         hit = np.flatnonzero((time[:n] >= search_from - 1e-12) & (dev > ANTICIPATION_FRACTION * abs(steps[j])))
-        out[j] = float((nominal.events["E1"] - time[hit[0]]) * 1000.0) if len(hit) else math.nan
+        out[j] = float((nominal.events[event] - time[hit[0]]) * 1000.0) if len(hit) else math.nan
     return out
 
 

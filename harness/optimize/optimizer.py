@@ -148,4 +148,6 @@ def judge(result: np.ndarray, moments: np.ndarray, nominal: Nominal, s: Settings
             "max_rate": metrics.max_rate(moments[:len(r)], s.step),
             "cop_excursion_m": metrics.cop_excursion(result, nominal, s),
             "anticipation_ms": metrics.anticipation_ms(moments, r["time"], nominal,
-                                                       nominal.events["E1"] - s.lead)}
+                                                       nominal.events["E1"] - s.lead),
+            "anticipation_E2_ms": metrics.anticipation_ms(moments, r["time"], nominal,
+                                                          nominal.events["E2"] - s.lead, "E2")}

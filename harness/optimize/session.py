@@ -49,7 +49,8 @@ def optimise_scenario(scenario, settings: Settings, outdir: Path | None, fmu_pat
         "limiter_steps": opt.clipped, "qp": opt.qp, "timings_s": {**opt.timings, "with_baselines": elapsed},
         "closed_loop_runs": opt.closed_loop_runs + 2, "knots": len(opt.problem.knots),
         "linearised_samples": len(nom.time) - opt.problem.first, "fmu_replay": fmu,
-        "e1_step_rigid": metrics.e1_steps(nom), "events": nom.events,
+        "e1_step_rigid": metrics.event_steps(nom), "e2_step_rigid": metrics.event_steps(nom, "E2"),
+        "events": nom.events,
     }
     if outdir is not None:
         report.write(Path(outdir), scenario.name, verified, opt, doc, details, figures, reactive)
