@@ -75,6 +75,8 @@ def add_parser(sub, one_line_errors) -> argparse.ArgumentParser:
                    help=f"the plan's rates stay within this fraction of the caps (default {d.cap_margin:g})")
     p.add_argument("--max-corrections", type=int, default=2, choices=range(0, 6), metavar="{0..5}",
                    help="fixed-Jacobian re-solves after the first nonlinear run (default 2)")
+    p.add_argument("--muscles", action="store_true",
+                   help="also the excitations the muscle model needs for the optimal moments (muscles.json)")
     p.add_argument("--no-figures", action="store_true", help="skip the figures")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--fmu", help="FMU file for the verification (default: $SKIJUMP_FMU, else ./dist/skijump_inrun.fmu)")
@@ -108,7 +110,7 @@ def cmd_optimize(args) -> int:
     t0 = time.perf_counter()
     doc = optimise_scenario(sc, s, outdir, fmu_path=args.fmu, backend_name=args.backend,
                             max_corrections=args.max_corrections, figures=not args.no_figures,
-                            progress=not args.no_progress)
+                            progress=not args.no_progress, muscles=args.muscles)
     print(f"{sc.name}: outcome {doc['outcome']} ({'take-off' if doc['outcome'] == 1 else 'no take-off'}), "
           f"cost {doc['cost']:.4g} (reactive {doc['reactive_cost']:.4g})")
     for j in JOINTS:
@@ -117,6 +119,11 @@ def cmd_optimize(args) -> int:
               f"{doc['rate_caps'][j]:.0f} N.m/s  anticipation {doc['anticipation_ms'][j]:.0f} ms")
     if doc.get("fmu") is not None:
         print(f"  FMU replay: largest gap to the core {doc['fmu']['max_gap']:.3g} ({doc['fmu']['worst_output']})")
+    if args.muscles:
+        m = doc["details"]["muscles"]
+        print("  muscles: strength needed (x max_moment) " + ", ".join(
+            f"{j} {m['strength_needed'][j]:.2f}" for j in JOINTS) + "; constant activation loses the posture "
+            f"{m['constant_activation']['posture_lost_5deg_after_E1_ms']} ms after E1")
     print(f"wrote {outdir}/ in {time.perf_counter() - t0:.1f} s")
     sys.stdout.flush()
     return 0

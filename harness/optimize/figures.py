@@ -120,3 +120,31 @@ def all_figures(outdir: Path, opt, reactive=None) -> list[Path]:
     outdir = Path(outdir)
     return [moments_figure(opt, outdir / "moments.png"), rates_figure(opt, outdir / "rates.png", reactive),
             posture_figure(opt, outdir / "posture.png", reactive), cop_figure(opt, outdir / "cop.png", reactive)]
+
+
+def muscles_figure(traces: dict, events: dict, path: Path) -> Path:
+    """Excitations and activations needed for the optimal moments (default and strengthened muscles), and the
+    force-length factor at the default muscles."""
+    t = traces["time"]
+    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    for i, j in enumerate(JOINTS):
+        axes[0].plot(t, traces["u_default"][:, i], COLOURS[j], lw=1.0, label=f"{j}: default muscles")
+        if "u_strong" in traces:
+            axes[0].plot(t, traces["u_strong"][:, i], COLOURS[j], ls="--", lw=1.0, label=f"{j}: strengthened")
+            axes[1].plot(t, traces["a_strong"][:, i], COLOURS[j], ls="--", lw=1.0)
+        axes[1].plot(t, traces["a_default"][:, i], COLOURS[j], lw=1.0, label=j)
+        axes[2].plot(t, traces["force_length"][:, i], COLOURS[j], lw=1.0, label=j)
+    for ax in axes:
+        ax.axhline(1.0, color="r", lw=0.8, ls=":")
+        _events(ax, events)
+        ax.grid(alpha=0.3)
+    axes[0].set_ylabel("excitation u")
+    axes[1].set_ylabel("activation a")
+    axes[2].set_ylabel("force-length factor")
+    axes[0].set_ylim(-0.2, 2.6)
+    axes[1].set_ylim(0.0, 2.6)
+    axes[0].legend(fontsize=7, ncol=2)
+    axes[-1].set_xlim(events["E1"] - 0.6, events["takeoff"] + 0.01)
+    axes[-1].set_xlabel("time (s)")
+    axes[0].set_title("muscle excitations that produce the optimal moments (above 1: beyond the muscle)")
+    return _save(fig, path)

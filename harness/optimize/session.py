@@ -20,8 +20,12 @@ def constant_inputs(scenario) -> dict:
 
 
 def optimise_scenario(scenario, settings: Settings, outdir: Path | None, fmu_path=None, backend_name=None,
-                      max_corrections: int = 2, figures: bool = True, progress: bool = False) -> dict:
-    """Optimise ``scenario`` and (if ``outdir``) write its outputs; return the summary plus details."""
+                      max_corrections: int = 2, figures: bool = True, progress: bool = False,
+                      muscles: bool = False) -> dict:
+    """Optimise ``scenario`` and (if ``outdir``) write its outputs; return the summary plus details.
+
+    ``muscles``: also the muscle study (:func:`harness.optimize.muscles.study`) into ``muscles.json`` (and
+    ``muscles.png``)."""
     from harness import backend
 
     inputs = constant_inputs(scenario)
@@ -54,4 +58,18 @@ def optimise_scenario(scenario, settings: Settings, outdir: Path | None, fmu_pat
     }
     if outdir is not None:
         report.write(Path(outdir), scenario.name, verified, opt, doc, details, figures, reactive)
+    if muscles:
+        from .muscles import study
+
+        found = study(opt)
+        traces = found.pop("traces")
+        details["muscles"] = found
+        if outdir is not None:
+            from harness.run import atomic_write_text, dumps
+
+            atomic_write_text(Path(outdir) / "muscles.json", dumps(found))
+            if figures:
+                from .figures import muscles_figure
+
+                muscles_figure(traces, nom.events, Path(outdir) / "muscles.png")
     return {**doc, "reactive_cost": reactive_m["cost"], "fmu": fmu, "details": details, "optimum": opt}
