@@ -47,7 +47,8 @@ def required_excitations(time, angles_deg, moments, params: MuscleParameters | N
         time: (N,) s. angles_deg: (N, 3) joint angles (deg). moments: (N, 3) wanted extension moments (N.m).
 
     Returns ``u`` (excitation), ``a`` (activation), ``x`` (CE stretch, rad), ``ce_velocity`` (deg/s),
-    ``ce_force`` (relative to isometric), ``force_length``, ``feasible`` (per joint: u within [min, 1] throughout).
+    ``ce_force`` (relative to isometric), ``force_length``, ``feasible`` (per joint: u within [min, 1] throughout;
+    below ``min_activation`` means the moment must fall faster than deactivation allows).
     """
     p = params or MuscleParameters()
     d = _derive(p)
@@ -110,16 +111,18 @@ class MuscleAthlete(Controller):
 
 
 def onset_ms(signal, time, t_event: float, t_from: float, fraction: float = 0.05) -> float:
-    """How long before ``t_event`` (s) ``signal`` first departs from its value at ``t_from`` by more than
-    ``fraction`` of its step across the event (the value 50 ms after minus 10 ms before); ms, NaN if never."""
+    """How long before ``t_event`` (s) ``signal`` leaves its level at ``t_from`` for good: the last time before
+    the event at which it was within ``fraction`` of its step across the event (the value 50 ms after minus
+    10 ms before) of that level (the median of its first 100 ms). Earlier wiggles that come back (an
+    excitation answers every kink of the moment plan) do not count. ms; NaN without a step."""
     t = np.asarray(time, float)
     x = np.asarray(signal, float)
-    base = float(np.median(x[(t >= t_from) & (t <= t_from + 0.1)]))  # robust to a wiggle at the plan's start
+    base = float(np.median(x[(t >= t_from) & (t <= t_from + 0.1)]))
     step = float(np.interp(t_event + 0.05, t, x) - np.interp(t_event - 0.01, t, x))
     if abs(step) < 1e-9:
         return math.nan
-    hit = np.flatnonzero((t >= t_from) & (np.abs(x - base) > fraction * abs(step)))
-    return float((t_event - t[hit[0]]) * 1000.0) if len(hit) else math.nan
+    inside = np.flatnonzero((t >= t_from) & (t <= t_event) & (np.abs(x - base) <= fraction * abs(step)))
+    return float((t_event - t[inside[-1] + 1]) * 1000.0) if len(inside) else math.nan
 
 
 def smoothed(values, window: int = 9) -> np.ndarray:
@@ -168,6 +171,7 @@ def summarise(req: dict, time, e1: float, lead: float, params: MuscleParameters 
     out = {}
     for i, j in enumerate(JOINTS):
         out[j] = {"feasible": req["feasible"][j], "peak_excitation": float(np.max(req["u"][:, i])),
+                  "lowest_excitation": float(np.min(req["u"][:, i])),
                   "peak_activation": float(np.max(req["a"][:, i])),
                   "excitation_lead_ms": onset_ms(smoothed(req["u"][:, i:i + 1])[:, 0], time, e1, e1 - lead),
                   "max_ce_force": float(np.max(req["ce_force"][:, i])), "ecc_asymptote": p.ecc_asymptote,
