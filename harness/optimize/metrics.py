@@ -79,8 +79,9 @@ def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, sea
                     event: str = "E1") -> dict[str, float]:
     """How long before the toe reaches ``event`` each joint's moment starts to change (ms; negative: after it).
 
-    "Starts to change": the first time from ``search_from`` (s) on at which the moment departs from the rigid
-    dummy's demand by more than 5 % of the rigid step there (the demand itself drifts slowly on the straight).
+    "Starts to change": the moment departs from the rigid dummy's demand (which itself drifts slowly on the
+    straight) by more than 5 % of the rigid step there and does not come back before the event: the time of the
+    last sample from ``search_from`` (s) to the event still within 5 %, plus one sample.
     NaN where the rigid step is below ``MIN_STEP`` (the FIS cubic's E1, where the curvature starts from 0).
     """
     steps = event_steps(nominal, event)
@@ -91,14 +92,18 @@ def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, sea
             out[j] = math.nan
             continue
         dev = np.abs(moments[:n, i] - nominal.moments[:n, i])
-        hit = np.flatnonzero((time[:n] >= search_from - 1e-12) & (dev > ANTICIPATION_FRACTION * abs(steps[j])))
-        out[j] = float((nominal.events[event] - time[hit[0]]) * 1000.0) if len(hit) else math.nan
+        t = time[:n]
+        # the last sample before the event still within 5 %: wiggles that come back do not count as a start
+        inside = np.flatnonzero((t >= search_from - 1e-12) & (t <= nominal.events[event] + 1e-12)
+                                & (dev <= ANTICIPATION_FRACTION * abs(steps[j])))
+        out[j] = float((nominal.events[event] - t[min(inside[-1] + 1, n - 1)]) * 1000.0) if len(inside) else math.nan
     return out
 
 
 def cop_excursion(result: np.ndarray, nominal: Nominal, s: Settings) -> float:
-    """Largest |CoP - CoP on the straight| until take-off (m)."""
-    r = live(result)
+    """Largest |CoP - CoP on the straight at the window's start| from there to take-off (m); before, on the
+    straight, the CoP drifts by about 1.5 cm with the growing drag whatever the athlete does."""
+    r = window(result, nominal, s)
     k_ref = int(round((nominal.events["E1"] - s.lead) / nominal.step))
     return float(np.max(np.abs(r["cop_from_toe"] - nominal.cop[k_ref])))
 

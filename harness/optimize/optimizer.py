@@ -118,7 +118,7 @@ def optimise(parameters: dict, settings: Settings | None = None, stop_time: floa
         reports.append(info)
         r_new, a_new, clip_new = _run(pb, c_new, stop, bar)
         runs += 1
-        if clip_new > clipped and int(r_new["outcome"][-1]) == 1:
+        if clip_new > clipped or int(r_new["outcome"][-1]) != 1:
             break  # no better: keep the previous plan
         c, result, applied, clipped = c_new, r_new, a_new, clip_new
     bar.close()
