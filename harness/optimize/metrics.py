@@ -76,12 +76,13 @@ def event_steps(nominal: Nominal, event: str = "E1") -> dict[str, float]:
 
 
 def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, search_from: float,
-                    event: str = "E1") -> dict[str, float]:
+                    event: str = "E1", sustained: bool = False) -> dict[str, float]:
     """How long before the toe reaches ``event`` each joint's moment starts to change (ms; negative: after it).
 
-    "Starts to change": the moment departs from the rigid dummy's demand (which itself drifts slowly on the
-    straight) by more than 5 % of the rigid step there and does not come back before the event: the time of the
-    last sample from ``search_from`` (s) to the event still within 5 %, plus one sample.
+    "Starts to change" (issue 11): the first time from ``search_from`` (s) on at which the moment departs from
+    the rigid dummy's demand (which itself drifts slowly on the straight) by more than 5 % of the rigid step
+    there. With ``sustained`` the start of the final departure instead: the last sample before the event still
+    within 5 %, plus one (an earlier counter-movement that comes back does not count).
     NaN where the rigid step is below ``MIN_STEP`` (the FIS cubic's E1, where the curvature starts from 0).
     """
     steps = event_steps(nominal, event)
@@ -93,10 +94,15 @@ def anticipation_ms(moments: np.ndarray, time: np.ndarray, nominal: Nominal, sea
             continue
         dev = np.abs(moments[:n, i] - nominal.moments[:n, i])
         t = time[:n]
-        # the last sample before the event still within 5 %: wiggles that come back do not count as a start
-        inside = np.flatnonzero((t >= search_from - 1e-12) & (t <= nominal.events[event] + 1e-12)
-                                & (dev <= ANTICIPATION_FRACTION * abs(steps[j])))
-        out[j] = float((nominal.events[event] - t[min(inside[-1] + 1, n - 1)]) * 1000.0) if len(inside) else math.nan
+        window = (t >= search_from - 1e-12) & (t <= nominal.events[event] + 1e-12)
+        limit = ANTICIPATION_FRACTION * abs(steps[j])
+        if sustained:  # after the last sample still within 5 %: departures that come back do not count
+            inside = np.flatnonzero(window & (dev <= limit))
+            first = min(inside[-1] + 1, n - 1) if len(inside) else None
+        else:
+            hit = np.flatnonzero(window & (dev > limit))
+            first = hit[0] if len(hit) else None
+        out[j] = float((nominal.events[event] - t[first]) * 1000.0) if first is not None else math.nan
     return out
 
 

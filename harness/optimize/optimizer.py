@@ -150,4 +150,6 @@ def judge(result: np.ndarray, moments: np.ndarray, nominal: Nominal, s: Settings
             "anticipation_ms": metrics.anticipation_ms(moments, r["time"], nominal,
                                                        nominal.events["E1"] - s.lead),
             "anticipation_E2_ms": metrics.anticipation_ms(moments, r["time"], nominal,
-                                                          nominal.events["E2"] - s.lead, "E2")}
+                                                          nominal.events["E2"] - s.lead, "E2"),
+            "final_rise_before_E1_ms": metrics.anticipation_ms(moments, r["time"], nominal,
+                                                               nominal.events["E1"] - s.lead, sustained=True)}
