@@ -168,3 +168,11 @@ def test_bad_options_are_refused_on_one_line(option, value, words, capsys):
     assert exc.value.code == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and option in err and words in err, err
+
+
+def test_time_varying_inputs_are_refused_on_one_line(capsys):
+    from harness.cli import main
+
+    assert main(["optimize", "k120-gusty-wind", "--backend", "core", "--no-progress"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "time-varying" in err, err
