@@ -152,4 +152,6 @@ def judge(result: np.ndarray, moments: np.ndarray, nominal: Nominal, s: Settings
             "anticipation_E2_ms": metrics.anticipation_ms(moments, r["time"], nominal,
                                                           nominal.events["E2"] - s.lead, "E2"),
             "final_rise_before_E1_ms": metrics.anticipation_ms(moments, r["time"], nominal,
-                                                               nominal.events["E1"] - s.lead, sustained=True)}
+                                                               nominal.events["E1"] - s.lead, sustained=True),
+            "final_rise_before_E2_ms": metrics.anticipation_ms(moments, r["time"], nominal,
+                                                               nominal.events["E2"] - s.lead, "E2", sustained=True)}

@@ -47,8 +47,8 @@ def case(hill: str, scale: float) -> dict:
                limiter_steps=opt.clipped, seconds=opt.timings["total_s"], error="")
     for j in JOINTS:
         row[f"{j}_excursion_deg"] = m["max_excursion_deg"][j]
-        row[f"{j}_anticipation_ms"] = m["anticipation_ms"][j]
-        row[f"{j}_anticipation_E2_ms"] = m["anticipation_E2_ms"][j]
+        row[f"{j}_final_rise_E1_ms"] = m["final_rise_before_E1_ms"][j]
+        row[f"{j}_final_rise_E2_ms"] = m["final_rise_before_E2_ms"][j]
         row[f"{j}_max_rate"] = m["max_rate"][j]
     return row
 
@@ -72,6 +72,22 @@ def write_csv(rows: list[dict], path: Path) -> None:
         w.writerows(rows)
 
 
+def read_csv(path: Path) -> list[dict]:
+    """Rows of a sweep CSV, numbers as floats (``outcome`` as int)."""
+    rows = []
+    with open(path, newline="") as f:
+        for raw in csv.DictReader(f):
+            row = {}
+            for k, v in raw.items():
+                try:
+                    row[k] = float(v) if v not in ("", None) else math.nan
+                except ValueError:
+                    row[k] = v
+            row["outcome"] = int(row.get("outcome", 0))
+            rows.append(row)
+    return rows
+
+
 def _fmt(v, digits=2):
     return "-" if v is None or (isinstance(v, float) and not math.isfinite(v)) else f"{v:.{digits}f}"
 
@@ -79,11 +95,11 @@ def _fmt(v, digits=2):
 def table_markdown(rows: list[dict]) -> str:
     """The docs table: per hill and scale, the largest excursion, the CoP excursion and the anticipation."""
     lines = ["| hill | rate caps x | ankle / knee / hip excursion (deg) | CoP excursion (cm) | ankle / knee / hip "
-             "anticipation of E1 (ms) | of E2 (ms) | cost | take-off |", "|---|---|---|---|---|---|---|---|"]
+             "final rise before E1 (ms) | before E2 (ms) | cost | take-off |", "|---|---|---|---|---|---|---|---|"]
     for r in rows:
         exc = " / ".join(_fmt(r.get(f"{j}_excursion_deg")) for j in JOINTS)
-        ant = " / ".join(_fmt(r.get(f"{j}_anticipation_ms"), 0) for j in JOINTS)
-        ant2 = " / ".join(_fmt(r.get(f"{j}_anticipation_E2_ms"), 0) for j in JOINTS)
+        ant = " / ".join(_fmt(r.get(f"{j}_final_rise_E1_ms"), 0) for j in JOINTS)
+        ant2 = " / ".join(_fmt(r.get(f"{j}_final_rise_E2_ms"), 0) for j in JOINTS)
         cop = _fmt(r.get("cop_excursion_cm"))
         lines.append(f"| {r['hill']} | {r['rate_scale']:g} | {exc} | {cop} | {ant} | {ant2} | "
                      f"{_fmt(r.get('cost'), 3)} | {'yes' if r.get('outcome') == 1 else 'no'} |")
@@ -103,9 +119,9 @@ def figure(rows: list[dict], path: Path) -> Path:
         x = [r["rate_scale"] for r in rs]
         axes[0].plot(x, [max(r[f"{j}_excursion_deg"] for j in JOINTS) for r in rs], "o-", label=hill)
         axes[1].plot(x, [r["cop_excursion_cm"] for r in rs], "o-", label=hill)
-        axes[2].plot(x, [r["ankle_anticipation_E2_ms"] for r in rs], "o-", label=hill)
+        axes[2].plot(x, [r["ankle_final_rise_E2_ms"] for r in rs], "o-", label=hill)
     axes[0].axhline(HELD_DEG, color="0.5", ls=":", lw=0.8)
-    labels = ("largest joint excursion (deg)", "largest CoP excursion (cm)", "ankle anticipation of E2 (ms)")
+    labels = ("largest joint excursion (deg)", "largest CoP excursion (cm)", "ankle: final rise before E2 (ms)")
     for ax, label in zip(axes, labels, strict=True):
         ax.set_xscale("log", base=2)
         ax.set_xlabel("rate caps / human rate caps")
@@ -127,7 +143,14 @@ def main(argv=None) -> int:
     ap.add_argument("--hills", default=",".join(HILLS), help=f"comma-separated subset of: {', '.join(HILLS)}")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--no-progress", action="store_true")
+    ap.add_argument("--replot", type=Path, metavar="CSV", help="only redraw the table and figure from a sweep's CSV")
     args = ap.parse_args(argv)
+    if args.replot:
+        rows = read_csv(args.replot)
+        args.out.mkdir(parents=True, exist_ok=True)
+        (args.out / "capacity_sweep.md").write_text(table_markdown(rows))
+        figure(rows, args.out / "capacity_sweep.png")
+        return 0
     try:
         scales = [float(s) for s in args.scales.split(",")]
     except ValueError:
