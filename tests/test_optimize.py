@@ -176,3 +176,14 @@ def test_time_varying_inputs_are_refused_on_one_line(capsys):
     assert main(["optimize", "k120-gusty-wind", "--backend", "core", "--no-progress"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "time-varying" in err, err
+
+
+def test_a_correction_step_keeps_the_problem_it_corrects(optimum):
+    """The fixed-Jacobian correction moves the QP's constants by (nonlinear - linear): second-order terms, so
+    the corrected optimum's predicted cost stays within 10 % of the first (a wrong quantity would not)."""
+    from harness.optimize.optimizer import _shifted
+    from harness.optimize.plan import solve
+
+    shifted = _shifted(optimum.problem, optimum.knots, optimum.result, optimum.applied)
+    _, info = solve(shifted)
+    assert info["predicted_cost"] == pytest.approx(optimum.qp[0]["predicted_cost"], rel=0.1)

@@ -78,8 +78,10 @@ def _shifted(pb: Problem, c: np.ndarray, result: np.ndarray, applied: np.ndarray
     real_x[:rows] = dx
     real_m = np.zeros((n, 3))
     real_m[:rows] = applied[f:f + rows]
-    real_cop = np.zeros(n)
-    real_cop[:rows] = result["cop_from_toe"][f:f + rows]
+    real_cop = np.zeros(n)  # the load-weighted CoP excursion e of :mod:`.plan`
+    n_rigid = pb.nominal.normal[f:f + rows].sum(axis=1)
+    real_cop[:rows] = ((result["cop_from_toe"][f:f + rows] - pb.cop_ref) * result["normal_force"][f:f + rows]
+                       / n_rigid)
     x = (gap(real_x, pb.x[0], pb.x[1]), pb.x[1])
     m = (gap(real_m, pb.moment[0], pb.moment[1]), pb.moment[1])
     cop = (gap(real_cop, pb.cop[0], pb.cop[1]), pb.cop[1])
