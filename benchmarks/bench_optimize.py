@@ -44,7 +44,8 @@ def main() -> None:
     finally:
         driven.DrivenBody.kinetics = original
     print(f"optimise: {t_opt:.1f} s wall ({', '.join(f'{k} {v:.1f} s' for k, v in opt.timings.items())})")
-    print(f"  knots {len(opt.knots)}, QP solves {len(opt.qp)}, closed-loop runs {opt.closed_loop_runs}, "
+    print(f"  knot values {len(opt.knots)} (3 joints x {len(opt.problem.knots)}), QP solves {len(opt.qp)}, "
+          f"closed-loop runs {opt.closed_loop_runs}, "
           f"limiter steps {opt.clipped}")
     print(f"  model evaluations (DrivenBody.kinetics calls): {n_opt}")
     print(f"reactive baseline run: {t_reactive:.1f} s, {calls[0] - n_opt} more evaluations")
