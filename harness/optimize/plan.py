@@ -30,7 +30,6 @@ import numpy as np
 from skijump_fmu.human import PEAK_MOMENT, RATE_CAP
 
 from .linear import JOINTS, Linearisation, Nominal, linearise, lqr_gains
-from .qp import solve_qp
 
 #: The posture feedback's LQR scales: angle (deg), joint rate (deg/s) and moment (N.m) deviations of equal cost.
 #: Stiff enough to beat the crouch's instability (about 9.5 /s) with margin, soft enough that the small
@@ -211,6 +210,8 @@ def warm_start(pb: Problem) -> np.ndarray:
 
 def solve(pb: Problem) -> tuple[np.ndarray, dict]:
     """The optimal knots and the QP's report (``rounds``, ``active_rows``, ``max_violation``, ``cost``)."""
+    from .qp import solve_qp  # scipy's solvers: imported when solving, not when the command line is built
+
     smat, r = cost_rows(pb)
     rows, bounds = constraint_rows(pb)
     c, info = solve_qp(smat, r, rows, bounds, tol=1e-6)
