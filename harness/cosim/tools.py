@@ -5,8 +5,9 @@ Shipped sources, one folder per system under ``harness/cosim/structures/`` (rege
 :mod:`harness.cosim.systems`:
 
 * ``OspSystemStructure.xml`` - Open Simulation Platform system structure; its FMU sources point to the
-  checkout's ``dist/`` (build them first; the command line points them at the FMUs it finds); the in-run FMU is the build's ``skijump_inrun_integers.fmu``,
-  because libcosim 0.0.6 ignores Enumeration variables (``moment_mode`` could not be set);
+  checkout's ``dist/`` (build them first; the command line points them at the FMUs it finds); the in-run FMU
+  is the build's ``skijump_inrun_integers.fmu``, because libcosim 0.0.6 ignores Enumeration variables
+  (``moment_mode`` could not be set);
 * ``SystemStructure.ssd`` and ``parameters.ssv`` - the SSP system; :func:`build_ssp` zips them with the FMUs.
 
 Differences between the tools, and what the comparison accounts for:
