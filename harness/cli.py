@@ -1,4 +1,4 @@
-"""Command line: ``python -m harness {list,validate,run,sweep,optimize,example} ...`` (``skijump-harness``)."""
+"""Command line: ``python -m harness COMMAND ...`` (``skijump-harness``): build-fmu, run, sweep, optimize, ..."""
 
 from __future__ import annotations
 
