@@ -102,6 +102,7 @@ class InrunSlave:
                     self._log(f"parameter {name} is fixed: setting it after initialisation is ignored", "warning")
                     return
                 self.model.parameters[name] = value
+                self._host = None  # the initial unknowns depend on the parameters
 
             return getter, setter
         if var.causality == "input":
@@ -123,7 +124,14 @@ class InrunSlave:
 
             return getter, None
         if name == "total_mass":
-            return (lambda: self.model.engine.body.total_mass if self.initialized else 0.0), None
+
+            def total_mass():
+                if self.initialized:
+                    return self.model.engine.body.total_mass
+                model = self._provisional_model()
+                return 0.0 if model is None else model.engine.body.total_mass
+
+            return total_mass, None
         # outputs: read in bulk by _read; this getter only serves the library's own paths
         index = interface.OUTPUT_NAMES.index(name)
         zero = {"Real": 0.0, "Integer": 0, "Boolean": False}[var.kind]
@@ -136,11 +144,26 @@ class InrunSlave:
 
     # --- reading ------------------------------------------------------------------------------------
     def _current_outputs(self):
-        """Output values on the host's clock, or None before initialisation (computed once per step, input
-        change or restored state: outputs are algebraic in the inputs)."""
-        if self._host is None and self.initialized:
-            self._host = _host_clock(self.model.output_values(), self.start_time)
+        """Output values on the host's clock (computed once per step, input change or restored state: outputs
+        are algebraic in the inputs). In Initialization Mode, the initial unknowns: the outputs at release for
+        the parameters and inputs set so far; None if those parameters are invalid."""
+        if self._host is None:
+            model = self.model if self.initialized else self._provisional_model()
+            if model is not None:
+                self._host = _host_clock(model.output_values(), self.start_time)
         return self._host
+
+    def _provisional_model(self):
+        """A model initialised from the parameters and inputs set so far, for what a host may read before
+        fmi2ExitInitializationMode (FMI 2.0 lets it read the initial unknowns there); None if the parameters
+        are invalid (fmi2ExitInitializationMode then says why)."""
+        try:
+            model = InrunModel(**self.model.parameters)
+            model.inputs.update(self.model.inputs)
+            model.initialize()
+        except Exception:  # noqa: BLE001 - invalid parameters: reported by exit_initialization_mode
+            return None
+        return model
 
     # A host reads every output after every step: the cached output list, and the values picked out of it by
     # one call per request (a host asks for the same references every step), instead of a getter call per

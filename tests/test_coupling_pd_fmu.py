@@ -95,10 +95,10 @@ def test_libcosimpy_agrees_with_our_master(fmus, jacobi, tmp_path):
         assert gaps[kind] <= tol, (kind, gaps[kind])
 
 
-def test_libcosimpy_without_angle_source_loses_the_body(fmus, tmp_path):
-    """Why the shipped files set angle_source = 1: libcosim 0.0.6 hands the controller the in-run FMU's
-    initialisation-mode outputs (0 deg) and exchanges once, so its first moments are bias + kp * target (about
-    2.6 kN.m at the ankle): the body leaves the track within a few steps."""
+def test_libcosimpy_hands_the_controller_the_initial_posture(fmus, tmp_path):
+    """libcosim 0.0.6 exchanges once in initialisation mode: the in-run FMU's initial unknowns there are the
+    release posture (50, 77, 32 deg), so even with angle_source = 0 (the measured angles) the controller's first
+    moments are its holding biases and the body stays at rest on the straight."""
     pytest.importorskip("libcosimpy")
     values = {"inrun": {**systems.DEFAULT_PARAMETERS, "moment_mode": 1}, "controller": {}}
     osp = tools.osp_with_sources(tools.CONTROLLER, tmp_path / "plain", fmus,
@@ -107,9 +107,9 @@ def test_libcosimpy_without_angle_source_loses_the_body(fmus, tmp_path):
                      tmp_path)
     assert proc.returncode == 0, proc.stdout + proc.stderr[-2000:]
     tool = cp.read_csv(tmp_path / "osp" / "result.csv")
-    assert tool["controller.ankle_moment"][0] == pytest.approx(90.7)  # after the first step: bias again ...
-    assert tool["inrun.ankle_rate"][0] > 50.0  # ... but the in-run FMU was kicked during it
-    assert tool["inrun.outcome"][-1] == 4 and tool["time"][-1] < 0.02  # lost contact
+    assert tool["controller.ankle_moment"][0] == pytest.approx(90.7, abs=0.5)
+    assert abs(tool["inrun.ankle_rate"]).max() < 5.0  # deg/s: not kicked
+    assert tool["inrun.outcome"][-1] == 0 and tool["time"][-1] == pytest.approx(0.1)
 
 
 def test_fmpy_ssp_agrees_with_our_master(fmus, tmp_path):

@@ -187,3 +187,38 @@ def test_fmpy_reads_the_same_interface(model_description):
     for name, (_, unit, _) in CONTRACT_PARAMETERS.items():
         assert by_name[name].unit == unit
     assert {u.name for u in model_description.unitDefinitions} >= set(CONTRACT_INPUTS.values())
+
+
+def core_total_mass(params: dict) -> float:
+    from skijump_fmu import InrunModel
+
+    model = InrunModel(**params)
+    model.initialize()
+    return model.engine.body.total_mass
+
+
+def test_initial_unknowns_are_computed_in_initialization_mode(fmu):
+    """FMI 2.0 lets a host read the outputs and calculated parameters (the initial unknowns) between
+    fmi2EnterInitializationMode and fmi2ExitInitializationMode: they are the values at release for the
+    parameters set so far, bitwise those read after initialisation (a host such as libcosim exchanges only then)."""
+    from harness.fmu import FmuInstance
+    from skijump_fmu.interface import OUTPUT_NAMES
+
+    params = {"c_d": 0.5, "start_distance": 40.0, "equipment_mass": 9.0}
+    names = [*OUTPUT_NAMES, "total_mass"]
+    with FmuInstance(fmu, "init-mode") as inst:
+        assert inst._dll.fmi2SetupExperiment(inst._c, 0, 0.0, 0.0, 0, 0.0) == 0
+        assert inst._dll.fmi2EnterInitializationMode(inst._c) == 0
+        assert inst.get(["total_mass"])["total_mass"] == core_total_mass({})
+        inst.set(params)
+        during = inst.get(names)
+        assert inst._dll.fmi2ExitInitializationMode(inst._c) == 0
+        after = inst.get(names)
+    assert during == after and during["total_mass"] == core_total_mass(params) != core_total_mass({})
+    assert during["normal_force"] > 400.0 and during["ankle_moment"] > 50.0  # computed, not zeros
+    with FmuInstance(fmu, "init-mode-invalid") as inst:  # invalid parameters: zeros, the error comes at exit
+        inst._dll.fmi2SetupExperiment(inst._c, 0, 0.0, 0.0, 0, 0.0)
+        inst._dll.fmi2EnterInitializationMode(inst._c)
+        inst.set({"c_f": 0.9})
+        assert inst.get(["normal_force"])["normal_force"] == 0.0
+        assert inst._dll.fmi2ExitInitializationMode(inst._c) == 3  # fmi2Error, with the message
