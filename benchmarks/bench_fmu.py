@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 import statistics
 import sys
 import tempfile
@@ -102,16 +101,15 @@ def main(argv=None) -> int:
     parser.add_argument("--previous", type=Path, help="an FMU of the previous design, measured alongside")
     args = parser.parse_args(argv)
 
-    import numpy as np
     from fmpy import extract, read_model_description, simulate_fmu
 
-    import build_fmu
+    from harness.build import inrun
     from skijump_fmu import InrunModel, simulate
     from skijump_fmu.interface import VARIABLES
 
     with tempfile.TemporaryDirectory(prefix="bench_fmu_") as tmp:
         tmp = Path(tmp)
-        fmu = args.fmu or build_fmu.build(tmp / "dist", reference=False)["fmu"]
+        fmu = args.fmu or inrun.build(tmp / "dist", reference=False)["fmu"]
         trivial = build_trivial(tmp, VARIABLES)
         n_outputs = {str(f): sum(v.causality == "output" for v in read_model_description(str(f)).modelVariables)
                      for f in (fmu, trivial)}
@@ -150,16 +148,23 @@ def main(argv=None) -> int:
             if case in cases:
                 cases[case]()
         measured = timed(cases, args.repeat)
-        (t_fmu, r_fmu), (t_trivial, r_trivial) = measured["fmu"], measured["trivial"]
-        (t_core, r_core), (t_stepped, _) = measured["core"], measured["stepped"]
+    report(measured, n_outputs[str(fmu)], args.repeat)
+    return 0
 
+
+def report(measured: dict, n_outputs: int, repeat: int) -> None:
+    """Print the measured cases (``name -> (median wall s, result)``) and the FMU / floor ratio."""
+    import numpy as np
+
+    (t_fmu, r_fmu), (t_trivial, r_trivial) = measured["fmu"], measured["trivial"]
+    (t_core, r_core), (t_stepped, _) = measured["core"], measured["stepped"]
     steps = len(r_fmu) - 1
     assert steps == len(r_trivial) - 1 == round(STOP / INTERVAL), (len(r_fmu), len(r_trivial))
     takeoff = float(r_fmu["takeoff_time"][-1])
     ratio = t_fmu / t_trivial
     us = 1e6 / steps
     print(f"K120 HRS through fmpy.simulate_fmu, 0..{STOP:g} s at {INTERVAL * 1e3:g} ms: {steps} steps, "
-          f"{n_outputs[str(fmu)]} outputs recorded per step, median of {args.repeat}")
+          f"{n_outputs} outputs recorded per step, median of {repeat}")
     print(f"  {'case':40s} {'wall s':>8s} {'us/step':>9s}")
     print(f"  {'skijump_inrun.fmu (fmpy)':40s} {t_fmu:8.3f} {t_fmu * us:9.1f}")
     print(f"  {'trivial pythonfmu FMU (fmpy), the floor':40s} {t_trivial:8.3f} {t_trivial * us:9.1f}")
@@ -176,12 +181,13 @@ def main(argv=None) -> int:
     print(f"ratio FMU / floor = {ratio:.2f} (target <= 1.3: {'met' if ratio <= 1.3 else 'NOT met'}); "
           f"FMI + adapter cost above the stepped core: {(t_fmu - t_stepped) * us:.1f} us/step "
           f"(the floor's: {t_trivial * us:.1f})")
-    return 0
 
 
 if __name__ == "__main__":
+    from harness.fmu_exit import exit_now
+
     status = main()
-    # pythonfmu 0.7.0 keeps the FMU libraries mapped; their clean-up after the interpreter's can abort the
-    # process at exit (see build_fmu.py). Everything is printed: skip it.
-    sys.stdout.flush()
-    os._exit(status)
+    # pythonfmu 0.7.0 keeps the FMU libraries mapped; the trivial FMU has no shim, so its clean-up after the
+    # interpreter's can abort the process at exit (docs/fmi.md): skip it once everything is printed.
+    exit_now(status)
+    sys.exit(status)

@@ -44,7 +44,8 @@ def fmu_path(arg, tmp: Path) -> str:
         return str(backend.find_fmu(arg))
     except backend.FmuNotFoundError:
         print("no FMU found: building one with build_fmu.py ...", flush=True)
-        subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(tmp), "--fmu-only"],
+        subprocess.run([sys.executable, str(ROOT / "build_fmu.py"), "--out-dir", str(tmp), "--fmu-only",
+                        "--only", "inrun"],
                        check=True, cwd=tmp, env={**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}, capture_output=True)
         return str(tmp / "skijump_inrun.fmu")
 

@@ -98,11 +98,22 @@ def save(fig, outdir: Path, stem: str, formats=("png",)) -> list[Path]:
 def figure2(res, parameters, title=""):
     """Paper Fig. 2: the in-run with time dots (0.1 s), normal-force arrows and stick figures at E1 and E2."""
     ev = event_times(res)
-    live = live_rows(res)
-    t, x, y = res["time"][live], res["x_toe"][live], res["y_toe"][live]
     fig = plt.figure(figsize=(12, 8.5))
     gs = fig.add_gridspec(2, 2, height_ratios=[1.4, 1], width_ratios=[1, 1])
-    ax = fig.add_subplot(gs[0, :])
+    _profile_panel(fig.add_subplot(gs[0, :]), res, ev, title)
+    for col, (name, pick, letter) in enumerate((("E1", np.argmin, "A"), ("E2", np.argmax, "B"))):
+        _event_panel(fig.add_subplot(gs[1, col]), res, parameters, ev, name, pick, letter)
+    fig.text(0.01, 0.005, "Stick figures drawn from the FMU's joint-position outputs; "
+             "the dot is the FMU's CoM (x_com, y_com).",
+             fontsize=7, color="0.4")
+    fig.tight_layout()
+    return fig
+
+
+def _profile_panel(ax, res, ev, title: str) -> None:
+    """Fig. 2's top panel: the toe path, time dots every 0.1 s, normal-force arrows (N) and the events."""
+    live = live_rows(res)
+    t, x, y = res["time"][live], res["x_toe"][live], res["y_toe"][live]
     ax.plot(x, y, color="k", lw=1.5, label="in-run (toe path)")
     phi = np.radians(res["foot_angle"][live])
     nx, ny = -np.sin(phi), np.cos(phi)
@@ -144,41 +155,38 @@ def figure2(res, parameters, title=""):
     ax.set_title(title or "In-run: profile, time dots and normal force")
     ax.legend(loc="upper right", fontsize=8)
     ax.grid(alpha=0.3)
+
+
+def _event_panel(axi, res, parameters, ev, name: str, pick, letter: str) -> None:
+    """Fig. 2A/B: stick figures just before the event and where the CoP is most forward (E1) or backward (E2)."""
     cop = res["cop_from_toe"]
-    for col, (name, pick, letter) in enumerate((("E1", np.argmin, "A"), ("E2", np.argmax, "B"))):
-        axi = fig.add_subplot(gs[1, col])
-        te = ev[name]
-        if not math.isfinite(te):
-            axi.set_axis_off()
-            continue
-        w = np.flatnonzero((res["time"] >= te) & (res["time"] <= te + 0.1))
-        before = int(np.searchsorted(res["time"], te - 0.05))
-        crit = int(w[pick(cop[w])]) if len(w) else before
-        pb = draw_stick(axi, res[before], parameters, color="0.6", alpha=0.8, forces=True,
-                        label=f"t = {res['time'][before]:.3f} s: before {name}")
-        pc = draw_stick(axi, res[crit], parameters, color="k", forces=True,
-                        label=f"t = {res['time'][crit]:.3f} s: CoP {cop[crit]:.2f} m behind toe")
-        lo_i, hi_i = max(0, before - 400), min(len(res), crit + 400)
-        axi.plot(res["x_toe"][lo_i:hi_i], res["y_toe"][lo_i:hi_i], color="k", lw=0.8)
-        pts = np.array([v for d in (pb, pc) for k, v in d.items() if k not in ("u", "n")])
-        (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
-        axi.set_xlim(x0 - 0.3, x1 + 0.3)
-        axi.set_ylim(y0 - 0.4, y1 + 0.5)
-        axi.set_aspect("equal")
-        axi.plot([], [], color="tab:red", label="normal force at CoP (1 m per 1000 N)")
-        axi.plot([], [], color="tab:brown", label="snow friction")
-        axi.plot([], [], color="tab:cyan", label="total drag at CoM")
-        axi.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-        axi.set_title(f"{letter}: around {name} (CoP most {'forward' if name == 'E1' else 'backward'})",
-                      fontsize=10)
-        axi.set_xlabel("x (m)")
-        axi.set_ylabel("y (m)")
-        axi.grid(alpha=0.3)
-    fig.text(0.01, 0.005, "Stick figures drawn from the FMU's joint-position outputs; "
-             "the dot is the FMU's CoM (x_com, y_com).",
-             fontsize=7, color="0.4")
-    fig.tight_layout()
-    return fig
+    te = ev[name]
+    if not math.isfinite(te):
+        axi.set_axis_off()
+        return
+    w = np.flatnonzero((res["time"] >= te) & (res["time"] <= te + 0.1))
+    before = int(np.searchsorted(res["time"], te - 0.05))
+    crit = int(w[pick(cop[w])]) if len(w) else before
+    pb = draw_stick(axi, res[before], parameters, color="0.6", alpha=0.8, forces=True,
+                    label=f"t = {res['time'][before]:.3f} s: before {name}")
+    pc = draw_stick(axi, res[crit], parameters, color="k", forces=True,
+                    label=f"t = {res['time'][crit]:.3f} s: CoP {cop[crit]:.2f} m behind toe")
+    lo_i, hi_i = max(0, before - 400), min(len(res), crit + 400)
+    axi.plot(res["x_toe"][lo_i:hi_i], res["y_toe"][lo_i:hi_i], color="k", lw=0.8)
+    pts = np.array([v for d in (pb, pc) for k, v in d.items() if k not in ("u", "n")])
+    (x0, y0), (x1, y1) = pts.min(axis=0), pts.max(axis=0)
+    axi.set_xlim(x0 - 0.3, x1 + 0.3)
+    axi.set_ylim(y0 - 0.4, y1 + 0.5)
+    axi.set_aspect("equal")
+    axi.plot([], [], color="tab:red", label="normal force at CoP (1 m per 1000 N)")
+    axi.plot([], [], color="tab:brown", label="snow friction")
+    axi.plot([], [], color="tab:cyan", label="total drag at CoM")
+    axi.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    axi.set_title(f"{letter}: around {name} (CoP most {'forward' if name == 'E1' else 'backward'})",
+                  fontsize=10)
+    axi.set_xlabel("x (m)")
+    axi.set_ylabel("y (m)")
+    axi.grid(alpha=0.3)
 
 
 def figure3(runs, align_e1: bool | None = None):
@@ -285,54 +293,12 @@ def figure_rates(runs):
     """
     fig, axes = plt.subplots(3, 3, figsize=(13, 9), gridspec_kw={"width_ratios": [1, 1, 0.8]})
     for k, (label, res) in enumerate(runs):
-        c = COLORS[k % len(COLORS)]
-        for col, w, tr in _event_windows(res):
-            for row, j in enumerate(JOINTS):
-                m = res[f"{j}_moment"]
-                r = np.abs(segment_rates(res["time"], m, res["contact_events"]))[w]
-                axes[row, col].plot(tr, np.maximum(r, 1.0), color=c, lw=1.5, label=label)
-                ce = res["contact_events"][w]
-                steps = np.flatnonzero(np.diff(ce) != 0)
-                for n_s, i in enumerate(steps):
-                    jump = abs(m[w][i + 1] - m[w][i])
-                    axes[row, col].axvline(tr[i + 1], color=c, lw=0.8, alpha=0.5)
-                    axes[row, col].text(tr[i + 1], 0.97 - 0.09 * (n_s + k * len(steps)), f" step {jump:.0f} N·m",
-                                        transform=axes[row, col].get_xaxis_transform(), fontsize=7, color=c,
-                                        va="top")
-    from harness.analysis import max_change_within
-
+        _rate_traces(axes, res, label, k)
     width = 0.8 / max(1, len(runs))
     for k, (label, res) in enumerate(runs):
-        ev = event_times(res)
-        for row, j in enumerate(JOINTS):
-            vals = []
-            for name in ("E1", "E2"):
-                w = event_window(res, ev[name])
-                vals.append(max_change_within(res["time"][w], res[f"{j}_moment"][w]) if w.sum() > 1 else 0)
-            axes[row, 2].bar(np.arange(2) + (k - (len(runs) - 1) / 2) * width, vals, width,
-                             color=COLORS[k % len(COLORS)], label=label)
+        _ten_ms_bars(axes, res, label, k, width, len(runs))
     for row, j in enumerate(JOINTS):
-        cap = measured_rate_cap(j)
-        for col in range(2):
-            ax = axes[row, col]
-            ax.axvline(0, color="k", ls=":", lw=1)
-            if cap:
-                ax.axhline(cap, color="tab:orange", lw=2, ls="--",
-                           label=f"capacity {cap:.0f} N·m/s (2 × {RATE_PER_LEG[j]:.0f} per leg)")
-            else:
-                ax.text(0.02, 0.3, "no measured capacity (skijump_fmu.human)", transform=ax.transAxes, fontsize=8)
-            ax.set_yscale("log")
-            ax.set_ylim(1.0, 1e5)
-            ax.set_ylabel(f"|d {j} moment/dt| (N·m/s)")
-            ax.grid(alpha=0.3)
-            ax.legend(fontsize=7, loc="lower right")
-        bx = axes[row, 2]
-        if cap:
-            bx.axhline(cap * 0.01, color="tab:orange", lw=2, ls="--", label=f"capacity in 10 ms: {cap * 0.01:.0f} N·m")
-        bx.set_xticks([0, 1], ["around E1", "around E2"])
-        bx.set_ylabel(f"largest {j} change in 10 ms (N·m)")
-        bx.grid(alpha=0.3, axis="y")
-        bx.legend(fontsize=7, loc="lower right")
+        _capacity_lines(axes[row], j)
     axes[0, 0].set_title("around E1 (curve entrance)")
     axes[0, 1].set_title("around E2 (curve exit)")
     axes[0, 2].set_title("paper's metric")
@@ -344,6 +310,63 @@ def figure_rates(runs):
                  fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def _rate_traces(axes, res, label: str, k: int) -> None:
+    """Columns 0-1: |dM/dt| (N·m/s) per joint around E1 and E2, with the moment steps at contact events."""
+    c = COLORS[k % len(COLORS)]
+    for col, w, tr in _event_windows(res):
+        for row, j in enumerate(JOINTS):
+            m = res[f"{j}_moment"]
+            r = np.abs(segment_rates(res["time"], m, res["contact_events"]))[w]
+            axes[row, col].plot(tr, np.maximum(r, 1.0), color=c, lw=1.5, label=label)
+            ce = res["contact_events"][w]
+            steps = np.flatnonzero(np.diff(ce) != 0)
+            for n_s, i in enumerate(steps):
+                jump = abs(m[w][i + 1] - m[w][i])
+                axes[row, col].axvline(tr[i + 1], color=c, lw=0.8, alpha=0.5)
+                axes[row, col].text(tr[i + 1], 0.97 - 0.09 * (n_s + k * len(steps)), f" step {jump:.0f} N·m",
+                                    transform=axes[row, col].get_xaxis_transform(), fontsize=7, color=c,
+                                    va="top")
+
+
+def _ten_ms_bars(axes, res, label: str, k: int, width: float, count: int) -> None:
+    """Column 2: the paper's metric, the largest moment change within 10 ms (N·m) around E1 and E2."""
+    from harness.analysis import max_change_within
+
+    ev = event_times(res)
+    for row, j in enumerate(JOINTS):
+        vals = []
+        for name in ("E1", "E2"):
+            w = event_window(res, ev[name])
+            vals.append(max_change_within(res["time"][w], res[f"{j}_moment"][w]) if w.sum() > 1 else 0)
+        axes[row, 2].bar(np.arange(2) + (k - (count - 1) / 2) * width, vals, width,
+                         color=COLORS[k % len(COLORS)], label=label)
+
+
+def _capacity_lines(row_axes, j: str) -> None:
+    """The human capacity of joint ``j`` on its row: N·m/s on the rate panels, N·m in 10 ms on the bars."""
+    cap = measured_rate_cap(j)
+    for col in range(2):
+        ax = row_axes[col]
+        ax.axvline(0, color="k", ls=":", lw=1)
+        if cap:
+            ax.axhline(cap, color="tab:orange", lw=2, ls="--",
+                       label=f"capacity {cap:.0f} N·m/s (2 × {RATE_PER_LEG[j]:.0f} per leg)")
+        else:
+            ax.text(0.02, 0.3, "no measured capacity (skijump_fmu.human)", transform=ax.transAxes, fontsize=8)
+        ax.set_yscale("log")
+        ax.set_ylim(1.0, 1e5)
+        ax.set_ylabel(f"|d {j} moment/dt| (N·m/s)")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7, loc="lower right")
+    bx = row_axes[2]
+    if cap:
+        bx.axhline(cap * 0.01, color="tab:orange", lw=2, ls="--", label=f"capacity in 10 ms: {cap * 0.01:.0f} N·m")
+    bx.set_xticks([0, 1], ["around E1", "around E2"])
+    bx.set_ylabel(f"largest {j} change in 10 ms (N·m)")
+    bx.grid(alpha=0.3, axis="y")
+    bx.legend(fontsize=7, loc="lower right")
 
 
 def animation_gif(res, parameters, path: Path, fps: int = 10, frame_dt: float = 0.1, dpi: int = 80):
@@ -381,7 +404,8 @@ def _gif_scene(res, parameters, dpi: int):
 
     The axes, the track and the labels are drawn once; each frame restores that background and draws only the
     moving artists (the dot, the stick figure, the force arrows, the titles), created once and updated in place.
-    The figure has its own Agg canvas, so no pyplot backend is involved.
+    The figure has its own Agg canvas, so no pyplot backend is involved. (Longer than 60 lines on purpose: the
+    artists made here are the ones ``render`` updates, so the scene and its renderer read best as one piece.)
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
