@@ -103,6 +103,19 @@ class FmuComponent:
         if status > WARNING:
             raise self._failure(f"failed the step at t = {t:.6g} s (status {status})")
 
+    # --- FMU state (fmi2GetFMUstate / fmi2SetFMUstate): restart from a saved point ------------------------------
+    def get_state(self):
+        """The current instance's FMU state (an opaque handle; free it with :meth:`free_state`)."""
+        return self.instance.get_state()
+
+    def set_state(self, state) -> None:
+        """Back to a state from :meth:`get_state`; :class:`CouplingError` with the FMU's messages if refused."""
+        if self.instance.set_state(state) > WARNING:
+            raise self._failure("refused its saved FMU state")
+
+    def free_state(self, state) -> None:
+        self.instance.free_state(state)
+
     def free(self) -> None:
         if self.instance is not None:
             self.instance.free()

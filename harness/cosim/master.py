@@ -211,6 +211,20 @@ class CoSimulation:
         why = self.stop_condition(t, y[self.main]) if self.stop_condition else None
         return ("condition", str(why)) if why else None
 
+    # --- FMU states: every component's, to restart a run from a saved communication point -----------------------
+    def get_state(self) -> dict:
+        """Every component's FMU state by name (fmi2GetFMUstate); free them with :meth:`free_state`."""
+        return {name: comp.get_state() for name, comp in self.fmus.items()}
+
+    def set_state(self, state: Mapping) -> None:
+        """Every component back to its state in ``state`` (from :meth:`get_state`)."""
+        for name, value in state.items():
+            self.fmus[name].set_state(value)
+
+    def free_state(self, state: Mapping) -> None:
+        for name, value in state.items():
+            self.fmus[name].free_state(value)
+
     def run(self, stop_time: float, start_time: float = 0.0) -> CouplingResult:
         """Simulate from ``start_time`` to ``stop_time`` (s); the FMUs are instantiated and freed here."""
         t0, h = float(start_time), self.step

@@ -1,0 +1,186 @@
+"""Muscle excitations optimised in their own right, window by window through the co-simulation master
+(issue 11, item 3).
+
+The in-run FMU (absolute moment mode) and the muscle torque FMU are coupled by our master exactly as in
+:func:`harness.cosim.systems.muscle_system`; the muscle FMU's three excitation inputs are driven by an
+:class:`~.windows.ExcitationSchedule`: linear ramps between knots ``T_w = T_0 + w * window``. The run is
+pre-rolled from release to ``T_0`` (before E1) with the release excitations (static equilibrium). Then, window
+by window (receding horizon), the excitation at the window's end knot (one value per joint, in [0, 1]; the
+ramp starts at the previous window's end, so the excitation is continuous) minimises
+
+    J_w = sum_k h_s sum_j [((phi_j(t_k) - phi_j(T_0)) / angle_scale)^2 + (phi_dot_j(t_k) / rate_scale)^2]
+          + effort_weight * window * sum_j u_j^2
+
+over the window and ``lookahead`` more windows in which the excitation is held (``t_k`` every ``sample``
+steps): the same dynamic-balance idea as the torque-level optimum ("minimising movements": posture deviation
+and joint speed, + a small effort), with the CoP left out. The reference is the posture at ``T_0``, where the
+constant-activation baseline starts too (on the straight the release excitations let the posture drift by
+about 2 deg, which a window cannot undo without a jerk). Each candidate is evaluated from the window's saved
+FMU states (fmi2GetFMUstate / fmi2SetFMUstate through :class:`~.windows.Stepper`) instead of a re-simulation from release; the best is
+committed over the window and its end state saved for the next. Solver: scipy's bounded trust-region
+least squares (``least_squares``, ``trf``) on the residuals of J_w, forward-difference Jacobian.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from harness.controllers import JOINTS
+from harness.cosim.master import CoSimulation
+from harness.cosim.systems import INRUN_FMU, MUSCLE_CONNECTIONS, MUSCLE_FMU, muscle_system, rigid_run
+from skijump_fmu.muscle import MuscleParameters
+
+from .windows import ExcitationSchedule, Stepper
+
+#: the strength factors on ``max_moment`` the inversion (:func:`.muscles.study`, docs/athlete.md) found
+#: necessary for the torque-level optimum, 5 % above the bisection's 1.80 / 1.12 / 1.0
+INVERSION_STRENGTH = {"ankle": 1.89, "knee": 1.17, "hip": 1.0}
+
+
+@dataclass
+class Options:
+    """Window optimisation settings (s, deg, 1). ``n_windows`` None: windows up to ``end_after_e2`` past E2."""
+
+    window: float = 0.05
+    lookahead: int = 2
+    start_before_e1: float = 0.15
+    end_after_e2: float = 0.1
+    n_windows: int | None = None
+    sample: int = 5
+    angle_scale: float = 1.0
+    rate_scale: float = 10.0
+    effort_weight: float = 0.01
+    max_evaluations: int = 25
+    step: float = 1e-3
+
+    def check(self) -> None:
+        if not (self.window >= 2 * self.step and self.lookahead >= 0 and self.sample >= 1 and self.step > 0
+                and self.angle_scale > 0 and self.effort_weight >= 0 and self.max_evaluations >= 1
+                and self.start_before_e1 > 0 and (self.n_windows is None or self.n_windows >= 1)):
+            raise ValueError(f"invalid excitation options: {self}")
+
+
+@dataclass
+class Counters:
+    """What the window optimisation cost: evaluations, their communication steps and wall time (s)."""
+
+    evaluations: int = 0
+    steps: int = 0
+    wall: float = 0.0
+    per_window: list = field(default_factory=list)  # (evaluations, wall s) per window
+
+
+def strength_parameters(factors: Mapping[str, float]) -> dict:
+    """Muscle FMU parameter overrides: ``<joint>_max_moment`` = the default times ``factors[joint]`` (N.m)."""
+    default = MuscleParameters().max_moment
+    return {f"{j}_max_moment": default[i] * float(factors.get(j, 1.0)) for i, j in enumerate(JOINTS)}
+
+
+def coupled(schedule_of, inrun_fmu=INRUN_FMU, muscle_fmu=MUSCLE_FMU, muscle_parameters: Mapping | None = None,
+            rigid: np.ndarray | None = None, step: float = 1e-3) -> tuple[CoSimulation, ExcitationSchedule]:
+    """:func:`muscle_system` (same components, connections, 45 deg collapse stop) with the excitations driven by
+    the schedule ``schedule_of(release_excitations)`` returns (release excitations: (3,) static equilibrium)."""
+    base = muscle_system(inrun_fmu, muscle_fmu, muscle_parameters=muscle_parameters, rigid=rigid, step=step)
+    release = np.array([base.fmus["muscle"].start(f"{j}_excitation") for j in JOINTS])
+    schedule = schedule_of(release)
+    sim = CoSimulation(list(base.fmus.values()), MUSCLE_CONNECTIONS, controllers=[(schedule, "muscle")],
+                       step=step, stop_condition=base.stop_condition)
+    return sim, schedule
+
+
+def posture_residuals(rows: np.ndarray, reference, n_expected: int, opts: Options) -> np.ndarray:
+    """Posture deviations from ``reference`` (deg, per joint) and joint speeds every ``sample`` rows (after
+    the first), scaled to J's terms; a run that ended early (collapse, refused step) repeats its last row for
+    the samples it did not reach."""
+    dev = np.column_stack([rows[f"{j}_angle"] - reference[i] for i, j in enumerate(JOINTS)]) / opts.angle_scale
+    speed = np.column_stack([rows[f"{j}_rate"] for j in JOINTS]) / opts.rate_scale
+    idx = np.minimum(np.arange(opts.sample, n_expected + 1, opts.sample), len(dev) - 1)
+    return (np.hstack([dev[idx], speed[idx]]) * math.sqrt(opts.sample * opts.step)).ravel()
+
+
+class WindowOptimiser:
+    """The receding-horizon optimisation of the module docstring on one opened :class:`Stepper`."""
+
+    def __init__(self, stepper: Stepper, schedule: ExcitationSchedule, opts: Options):
+        self.stepper, self.schedule, self.opts = stepper, schedule, opts
+        self.window_steps = int(round(opts.window / opts.step))
+        self.counters = Counters()
+        self.reference = np.array([float(stepper.y[stepper.sim.main][f"{j}_angle"]) for j in JOINTS])
+
+    def evaluate(self, point, knot: int, u_end, n_steps: int) -> np.ndarray:
+        """From the saved ``point``: excitation ``u_end`` at knot ``knot`` and held after it, ``n_steps`` steps;
+        the rows from ``point`` on."""
+        start = time.perf_counter()
+        self.stepper.restore(point)
+        self.schedule.values[knot:] = np.clip(u_end, 0.0, 1.0)
+        self.stepper.advance(n_steps)
+        rows = self.stepper.rows(point.n_rows)
+        self.counters.evaluations += 1
+        self.counters.steps += n_steps
+        self.counters.wall += time.perf_counter() - start
+        return rows
+
+    def residuals(self, point, knot: int, u_end) -> np.ndarray:
+        n = self.window_steps * (1 + self.opts.lookahead)
+        rows = self.evaluate(point, knot, u_end, n)
+        effort = math.sqrt(self.opts.effort_weight * self.opts.window) * np.asarray(u_end, float)
+        return np.concatenate([posture_residuals(rows, self.reference, n, self.opts), effort])
+
+    def solve_window(self, point, knot: int):
+        """The end-knot excitations of the window ending at ``knot``, committed; the new saved point."""
+        from scipy.optimize import least_squares
+
+        before, start = self.counters.evaluations, time.perf_counter()
+        x0 = np.clip(self.schedule.values[knot - 1], 1e-6, 1 - 1e-6)  # warm start: hold the last excitation
+        sol = least_squares(lambda u: self.residuals(point, knot, u), x0, bounds=(0.0, 1.0), method="trf",
+                            diff_step=1e-3, max_nfev=self.opts.max_evaluations, x_scale=0.1)
+        self.evaluate(point, knot, sol.x, self.window_steps)
+        self.counters.per_window.append((self.counters.evaluations - before, time.perf_counter() - start))
+        return self.stepper.save()
+
+
+def span_of(events: Mapping[str, float], opts: Options) -> tuple[float, int]:
+    """(T_0 on the step grid, s; number of windows) for the events E1, E2 of the rigid run (s)."""
+    t0 = round((events["E1"] - opts.start_before_e1) / opts.step) * opts.step
+    if opts.n_windows is not None:
+        return t0, opts.n_windows
+    return t0, int(math.ceil((events["E2"] + opts.end_after_e2 - t0) / opts.window - 1e-9))
+
+
+def optimise(events, opts: Options, muscle_parameters=None, rigid=None, inrun_fmu=INRUN_FMU,
+             muscle_fmu=MUSCLE_FMU, progress: bool = True, label: str = "") -> dict:
+    """Pre-roll, the constant-activation baseline over the span, then the windows; rows and timings."""
+    from tqdm import tqdm
+
+    t0, n_windows = span_of(events, opts)
+    knots = t0 + opts.window * np.arange(n_windows + 1 + opts.lookahead)
+    sim, schedule = coupled(lambda u: ExcitationSchedule(knots, np.tile(u, (len(knots), 1))), inrun_fmu,
+                            muscle_fmu, muscle_parameters, rigid, opts.step)
+    release = schedule.values[0].copy()
+    stepper = Stepper(sim)
+    try:
+        clock = time.perf_counter()
+        stepper.advance(int(round(t0 / opts.step)))
+        preroll = time.perf_counter() - clock
+        point = first = stepper.save()
+        opt = WindowOptimiser(stepper, schedule, opts)
+        constant = opt.evaluate(first, 0, release, opt.window_steps * (n_windows + opts.lookahead))
+        opt.counters = Counters()  # the baseline is not part of the optimisation's cost
+        clock = time.perf_counter()
+        for w in tqdm(range(1, n_windows + 1), desc=f"windows {label}".strip(), unit="window", disable=not progress):
+            new = opt.solve_window(point, w)
+            if point is not first:
+                stepper.release(point)
+            point = new
+        windows_wall = time.perf_counter() - clock
+        rows = stepper.rows(first.n_rows)
+    finally:
+        stepper.close()
+    return {"t0": t0, "n_windows": n_windows, "rows": rows, "constant": constant, "status": stepper.status,
+            "release_excitations": release, "knots": knots, "knot_values": schedule.values.copy(),
+            "timing": {"preroll_s": preroll, "windows_s": windows_wall, "counters": opt.counters}}
