@@ -16,9 +16,10 @@ steps): the same dynamic-balance idea as the torque-level optimum ("minimising m
 and joint speed, + a small effort), with the CoP left out. The reference is the posture at ``T_0``, where the
 constant-activation baseline starts too (on the straight the release excitations let the posture drift by
 about 2 deg, which a window cannot undo without a jerk). Each candidate is evaluated from the window's saved
-FMU states (fmi2GetFMUstate / fmi2SetFMUstate through :class:`~.windows.Stepper`) instead of a re-simulation from release; the best is
-committed over the window and its end state saved for the next. Solver: scipy's bounded trust-region
-least squares (``least_squares``, ``trf``) on the residuals of J_w, forward-difference Jacobian.
+FMU states (fmi2GetFMUstate / fmi2SetFMUstate through :class:`~.windows.Stepper`) instead of a
+re-simulation from release; the best is committed over the window and its end state saved for the next.
+Solver: scipy's bounded trust-region least squares (``least_squares``, ``trf``) on the residuals of J_w,
+forward-difference Jacobian.
 """
 
 from __future__ import annotations
@@ -26,13 +27,13 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from harness.controllers import JOINTS
 from harness.cosim.master import CoSimulation
-from harness.cosim.systems import INRUN_FMU, MUSCLE_CONNECTIONS, MUSCLE_FMU, muscle_system, rigid_run
+from harness.cosim.systems import INRUN_FMU, MUSCLE_CONNECTIONS, MUSCLE_FMU, muscle_system
 from skijump_fmu.muscle import MuscleParameters
 
 from .windows import ExcitationSchedule, Stepper
@@ -184,3 +185,11 @@ def optimise(events, opts: Options, muscle_parameters=None, rigid=None, inrun_fm
     return {"t0": t0, "n_windows": n_windows, "rows": rows, "constant": constant, "status": stepper.status,
             "release_excitations": release, "knots": knots, "knot_values": schedule.values.copy(),
             "timing": {"preroll_s": preroll, "windows_s": windows_wall, "counters": opt.counters}}
+
+
+if __name__ == "__main__":  # python -m harness.optimize.excitations (the study and its files)
+    import sys
+
+    from .excitation_study import main
+
+    sys.exit(main())
