@@ -39,6 +39,17 @@ def deviation(rows, reference) -> np.ndarray:
     return np.column_stack([rows[f"{j}_angle"] - reference[i] for i, j in enumerate(JOINTS)])
 
 
+def full_strength(rows, j: str, ecc_asymptote: float) -> np.ndarray:
+    """The moment the joint's muscle could hold isometrically at its current CE length if fully activated
+    (N.m): ``max_moment fl(x) + M_pee(x)``, from the FMU's outputs alone. With ``f`` the relative CE force,
+    ``M = a Mmax fl f + M_pee`` and ``capacity = a Mmax fl f_as + M_pee``, so ``a Mmax fl = (capacity - M) /
+    (f_as - f)``."""
+    m, cap, f = rows[f"muscle.{j}_moment"], rows[f"muscle.{j}_capacity"], rows[f"muscle.{j}_ce_force"]
+    active = (cap - m) / (ecc_asymptote - f)  # a Mmax fl
+    pee = cap - ecc_asymptote * active
+    return active / rows[f"muscle.{j}_activation"] + pee
+
+
 def lead_ms(u, t, t_event: float, t_from: float):
     """How long before ``t_event`` the excitation ``u`` leaves its level for good (:func:`.muscles.onset_ms`);
     None if the event, 50 ms after it or the 100 ms baseline from ``t_from`` are not in the span."""
@@ -61,6 +72,7 @@ def joint_metrics(rows, reference, events, params: MuscleParameters) -> dict:
                   "lead_E1_ms": lead_ms(u, t, events["E1"], float(t[0])),
                   "lead_E2_ms": lead_ms(u, t, events["E2"], events["E2"] - 0.25),
                   "max_moment_over_capacity": float(np.max(m / cap)),
+                  "max_moment_over_full_isometric": float(np.max(m / full_strength(rows, j, params.ecc_asymptote))),
                   "min_capacity_margin_Nm": float(np.min(cap - m)),
                   "max_ce_force": float(np.max(rows[f"muscle.{j}_ce_force"])),
                   "ecc_asymptote": params.ecc_asymptote,
@@ -176,14 +188,16 @@ def summary(doc: dict) -> dict:
 
 
 def figure(doc: dict, path) -> None:
-    """Excitation, joint-angle deviation (optimised, solid; constant activation, dotted) and moment over
-    capacity per joint, for each case, against the time from E1."""
+    """Excitation and activation, joint-angle deviation (optimised, solid; constant activation, dotted) and
+    the moment over the full-activation isometric strength (above 1: the CE must yield) per joint, for each
+    case, against the time from E1."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     e1, e2 = doc["events"]["E1"], doc["events"]["E2"]
+    t_end = max(float(c["rows"]["time"][-1]) for c in doc["cases"].values())
     fig, axes = plt.subplots(3, 3, figsize=(12, 8), sharex=True)
     for (label, case), colour in zip(doc["cases"].items(), ("C0", "C3"), strict=False):
         ref = [case["reference_posture_deg"][j] for j in JOINTS]
@@ -195,17 +209,19 @@ def figure(doc: dict, path) -> None:
             axes[0, i].plot(t, rows[f"muscle.{j}_activation"], colour, ls="--", lw=0.8, label=f"{label} activation")
             axes[1, i].plot(t, dev[:, i], colour, label=f"{label} optimised")
             axes[1, i].plot(tc, dev_c[:, i], colour, ls=":", label=f"{label} constant activation")
-            axes[2, i].plot(t, rows[f"muscle.{j}_moment"] / rows[f"muscle.{j}_capacity"], colour, label=label)
+            strength = full_strength(rows, j, case["joints"][j]["ecc_asymptote"])
+            axes[2, i].plot(t, rows[f"muscle.{j}_moment"] / strength, colour, label=label)
     for i, j in enumerate(JOINTS):
         axes[0, i].set_title(j)
         axes[1, i].set_ylim(-15, 15)
+        axes[2, i].axhline(1.0, color="k", lw=0.5)
         axes[2, i].set_xlabel("time from E1 (ms)")
         for ax in axes[:, i]:
-            for te in (0.0, (e2 - e1) * 1000):
+            for te in (0.0, (e2 - e1) * 1000) if e2 < t_end else (0.0,):
                 ax.axvline(te, color="grey", lw=0.5)
     axes[0, 0].set_ylabel("excitation, activation (1)")
     axes[1, 0].set_ylabel("angle - reference (deg)")
-    axes[2, 0].set_ylabel("moment / capacity (1)")
+    axes[2, 0].set_ylabel("moment / full-activation isometric (1)")
     axes[0, 0].legend(fontsize=7)
     axes[1, 0].legend(fontsize=7)
     fig.tight_layout()
@@ -229,7 +245,7 @@ def write(doc: dict, outdir) -> dict:
 
 def quick_options() -> Options:
     """Three 40 ms windows from 40 ms before E1, one look-ahead window, coarse: about 10 s of optimisation."""
-    return Options(window=0.04, lookahead=1, start_before_e1=0.04, n_windows=3, max_evaluations=12)
+    return Options(window=0.04, lookahead=1, start_before_e1=0.04, n_windows=3, max_evaluations=10)
 
 
 def _strength(text: str) -> dict:
