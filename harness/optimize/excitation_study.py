@@ -134,7 +134,8 @@ def study_case(label, factors, events, opts, rigid, inrun_fmu, muscle_fmu, progr
     constant = run["constant"]
     n = len(run["rows"])
     out = {"strength_factors": {j: float((factors or {}).get(j, 1.0)) for j in JOINTS},
-           "muscle_parameters": overrides, "status": run["status"],
+           "muscle_parameters": overrides, "status": run["status"], "message": run["message"],
+           "windows": run["n_windows"], "windows_done": run["windows_done"],
            "release_excitations": dict(zip(JOINTS, run["release_excitations"].tolist(), strict=True)),
            "reference_posture_deg": dict(zip(JOINTS, reference.tolist(), strict=True)),
            "joints": joint_metrics(run["rows"], reference, events, params),

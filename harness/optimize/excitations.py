@@ -107,8 +107,9 @@ def posture_residuals(rows: np.ndarray, reference, n_expected: int, opts: Option
 class WindowOptimiser:
     """The receding-horizon optimisation of the module docstring on one opened :class:`Stepper`."""
 
-    def __init__(self, stepper: Stepper, schedule: ExcitationSchedule, opts: Options):
+    def __init__(self, stepper: Stepper, schedule: ExcitationSchedule, opts: Options, min_excitation: float = 0.0):
         self.stepper, self.schedule, self.opts = stepper, schedule, opts
+        self.min_excitation = float(min_excitation)
         self.window_steps = int(round(opts.window / opts.step))
         self.counters = Counters()
         self.reference = np.array([float(stepper.y[stepper.sim.main][f"{j}_angle"]) for j in JOINTS])
@@ -137,8 +138,11 @@ class WindowOptimiser:
         from scipy.optimize import least_squares
 
         before, start = self.counters.evaluations, time.perf_counter()
-        x0 = np.clip(self.schedule.values[knot - 1], 1e-6, 1 - 1e-6)  # warm start: hold the last excitation
-        sol = least_squares(lambda u: self.residuals(point, knot, u), x0, bounds=(0.0, 1.0), method="trf",
+        # Bounds [min_activation, 1]: the muscle FMU clips below min_activation, where the gradient is 0 and
+        # the solver would stay at the bound (a muscle switched off for good).
+        low = self.min_excitation
+        x0 = np.clip(self.schedule.values[knot - 1], low + 1e-6, 1 - 1e-6)  # warm start: hold the last value
+        sol = least_squares(lambda u: self.residuals(point, knot, u), x0, bounds=(low, 1.0), method="trf",
                             diff_step=1e-3, max_nfev=self.opts.max_evaluations, x_scale=0.1)
         self.evaluate(point, knot, sol.x, self.window_steps)
         self.counters.per_window.append((self.counters.evaluations - before, time.perf_counter() - start))
@@ -169,20 +173,24 @@ def optimise(events, opts: Options, muscle_parameters=None, rigid=None, inrun_fm
         stepper.advance(int(round(t0 / opts.step)))
         preroll = time.perf_counter() - clock
         point = first = stepper.save()
-        opt = WindowOptimiser(stepper, schedule, opts)
+        low = float(sim.fmus["muscle"].start("min_activation"))
+        opt = WindowOptimiser(stepper, schedule, opts, low)
         constant = opt.evaluate(first, 0, release, opt.window_steps * (n_windows + opts.lookahead))
         opt.counters = Counters()  # the baseline is not part of the optimisation's cost
-        clock = time.perf_counter()
+        clock, windows_done = time.perf_counter(), 0
         for w in tqdm(range(1, n_windows + 1), desc=f"windows {label}".strip(), unit="window", disable=not progress):
             new = opt.solve_window(point, w)
             if point is not first:
                 stepper.release(point)
-            point = new
+            point, windows_done = new, w
+            if stepper.status != "ok":  # the posture collapsed (or a step was refused): the run ends here
+                break
         windows_wall = time.perf_counter() - clock
         rows = stepper.rows(first.n_rows)
     finally:
         stepper.close()
-    return {"t0": t0, "n_windows": n_windows, "rows": rows, "constant": constant, "status": stepper.status,
+    return {"t0": t0, "n_windows": n_windows, "windows_done": windows_done, "rows": rows, "constant": constant,
+            "status": stepper.status, "message": stepper.message,
             "release_excitations": release, "knots": knots, "knot_values": schedule.values.copy(),
             "timing": {"preroll_s": preroll, "windows_s": windows_wall, "counters": opt.counters}}
 
