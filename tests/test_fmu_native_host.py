@@ -151,10 +151,9 @@ def test_skijump_python_comes_before_path(host, unpacked, model_description, fmp
 @needs_shared_libpython
 def test_pythonhome_is_the_second_choice(host, unpacked, model_description):
     base = Path(sys.base_prefix)
-    check = subprocess.run([str(base / "bin" / "python3"), "-c", "import numpy, scipy"], capture_output=True,
-                           check=False)
+    check = subprocess.run([str(base / "bin" / "python3"), "-c", "import numpy"], capture_output=True, check=False)
     if check.returncode != 0:
-        pytest.skip(f"the base installation {base} has no numpy/scipy")
+        pytest.skip(f"the base installation {base} has no numpy")
     proc = _run(host, unpacked, model_description, {"PYTHONHOME": str(base), "PATH": "/nonexistent"}, stop="0.01")
     _takeoff(proc)
 
@@ -167,7 +166,7 @@ def test_without_python_fmi2instantiate_says_so_in_one_line(host, unpacked, mode
 @needs_shared_libpython
 def test_an_interpreter_without_numpy_is_named_with_the_command_that_fixes_it(host, unpacked, model_description,
                                                                               tmp_path):
-    """A venv without numpy/scipy (its base installation may have them: the venv's site-packages count)."""
+    """A venv without numpy (its base installation may have them: the venv's site-packages count)."""
     venv = tmp_path / "bare"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(venv)], check=True, capture_output=True)
     python = venv / "bin" / "python3"
