@@ -62,6 +62,18 @@ def require(module: str, pip_name: str, purpose: str):
         ) from err
 
 
+def pythonfmu_build(slave: str, dest: Path, extra_sources: tuple[str, ...] = ()) -> Path:
+    """pythonfmu's raw FMI 2 FMU of the slave ``fmu_src/<slave>.py``, with the core package, the bundle loader
+    and ``extra_sources`` (file names in ``fmu_src/``) in ``resources/``, and the FMU state capabilities."""
+    builder = require("pythonfmu.builder", "pythonfmu~=0.7.0", "builds the FMU")
+    src = sources_dir()
+    return Path(builder.FmuBuilder.build_FMU(
+        src / f"{slave}.py", dest=dest, project_files=[core_package_dir(), src / "bundle.py",
+                                                       *(src / name for name in extra_sources)],
+        canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
+    ))
+
+
 def project_version() -> str:
     """This project's version: the checkout's ``pyproject.toml`` if there is one, else the installed metadata."""
     root = checkout_root()

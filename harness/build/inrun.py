@@ -40,10 +40,10 @@ from harness.build.common import (
     AUTHOR,
     LICENSE,
     BuildError,
-    core_package_dir,
     find_c_compiler,
     fmt,
     project_version,
+    pythonfmu_build,
     require,
     set_range,
     sources_dir,
@@ -223,17 +223,6 @@ def write_cross_check(fmu: Path, out_dir: Path) -> dict[str, Path]:
 
 
 # --- main --------------------------------------------------------------------------------------------
-def _pythonfmu_build(tmp: Path) -> Path:
-    """pythonfmu's raw FMU: the FMI 2 face, with the core, the bundle loader and the shared adapter logic."""
-    pythonfmu_builder = require("pythonfmu.builder", "pythonfmu==0.7.0", "builds the FMU")
-    src = sources_dir()
-    return Path(pythonfmu_builder.FmuBuilder.build_FMU(
-        src / f"{MODEL_IDENTIFIER}.py", dest=tmp / "raw",
-        project_files=[core_package_dir(), src / "bundle.py", src / "inrun_slave.py"],
-        canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
-    ))
-
-
 def _linux_binaries(tmp: Path, pythonfmu_library: bytes, variables) -> tuple[dict[str, bytes], bool, str]:
     """The linux64 entries that replace pythonfmu's (the shim in front of its library), if the shim compiles."""
     names = [v.name for v in variables]
@@ -256,7 +245,8 @@ def build(out_dir: Path, reference: bool = True) -> dict:
     target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with tempfile.TemporaryDirectory(prefix="skijump_build_") as tmp:
         tmp = Path(tmp)
-        built = _pythonfmu_build(tmp)
+        # the FMI 2 face with the adapter logic it shares with the FMI 3 face
+        built = pythonfmu_build(MODEL_IDENTIFIER, tmp / "raw", extra_sources=("inrun_slave.py",))
         with zipfile.ZipFile(built) as zin:
             raw_description = zin.read("modelDescription.xml")
             pythonfmu_library = zin.read(LINUX_LIBRARY)

@@ -15,10 +15,9 @@ import zipfile
 from pathlib import Path
 
 from harness.build.common import (
-    core_package_dir,
     project_version,
+    pythonfmu_build,
     require,
-    sources_dir,
     validate_or_raise,
     write_fmu,
     zip_entries,
@@ -33,16 +32,11 @@ def build(out_dir: Path) -> Path:
     from skijump_fmu.muscle.interface import VARIABLES
 
     require("numpy", "numpy", "the muscle model")
-    pythonfmu_builder = require("pythonfmu.builder", "pythonfmu==0.7.0", "builds the FMU")
     out_dir = Path(out_dir)
     target = out_dir / f"{MODEL_IDENTIFIER}.fmu"
     with tempfile.TemporaryDirectory(prefix="muscle_build_") as tmp:
         tmp = Path(tmp)
-        src = sources_dir()
-        built = Path(pythonfmu_builder.FmuBuilder.build_FMU(
-            src / f"{MODEL_IDENTIFIER}.py", dest=tmp / "raw", project_files=[core_package_dir(), src / "bundle.py"],
-            canGetAndSetFMUstate=True, canSerializeFMUstate=True, canHandleVariableCommunicationStepSize=True,
-        ))
+        built = pythonfmu_build(MODEL_IDENTIFIER, tmp / "raw")
         with zipfile.ZipFile(built) as zin:
             root = postprocess_model_description(zin.read("modelDescription.xml"), VARIABLES, project_version())
         candidate = tmp / target.name
