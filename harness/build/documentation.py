@@ -8,6 +8,7 @@ input), deterministically: building twice gives the same bytes.
 
 from __future__ import annotations
 
+import functools
 import html
 import importlib.metadata
 import math
@@ -232,8 +233,9 @@ def pythonfmu_license() -> bytes:
     return b"pythonfmu is distributed under the MIT License: https://github.com/NTNU-IHB/PythonFMU\n"
 
 
+@functools.cache  # the FMI 2 and FMI 3 builds ship the same files: one reference run per process
 def documentation_entries() -> dict[str, bytes]:
-    """The FMU's documentation files, zip entry name -> bytes."""
+    """The FMU's documentation files, zip entry name -> bytes (do not modify the returned dict)."""
     from skijump_fmu.interface import VARIABLES
 
     result = reference_run()
