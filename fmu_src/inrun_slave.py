@@ -69,6 +69,7 @@ class InrunSlave:
         # The output values in table order on the host's clock, once read: valid until a step, an input or a
         # restored state changes them (None: not computed yet)
         self._host = None
+        self._provisional = None  # (parameter and input values, the model initialised from them) before init
         self._pickers = {}  # tuple of value references -> what picks their values out of the output list
         for var in interface.VARIABLES:
             self._register(var, *self._accessors(var))
@@ -156,14 +157,18 @@ class InrunSlave:
     def _provisional_model(self):
         """A model initialised from the parameters and inputs set so far, for what a host may read before
         fmi2ExitInitializationMode (FMI 2.0 lets it read the initial unknowns there); None if the parameters
-        are invalid (fmi2ExitInitializationMode then says why)."""
-        try:
-            model = InrunModel(**self.model.parameters)
-            model.inputs.update(self.model.inputs)
-            model.initialize()
-        except Exception:  # noqa: BLE001 - invalid parameters: reported by exit_initialization_mode
-            return None
-        return model
+        are invalid (fmi2ExitInitializationMode then says why). Built once per set of values: the outputs
+        and total_mass are read from the same one."""
+        key = (tuple(self.model.parameters.items()), tuple(self.model.inputs.items()))
+        if self._provisional is None or self._provisional[0] != key:
+            try:
+                model = InrunModel(**self.model.parameters)
+                model.inputs.update(self.model.inputs)
+                model.initialize()
+            except Exception:  # noqa: BLE001 - invalid parameters: reported by exit_initialization_mode
+                model = None
+            self._provisional = (key, model)
+        return self._provisional[1]
 
     # A host reads every output after every step: the cached output list, and the values picked out of it by
     # one call per request (a host asks for the same references every step), instead of a getter call per
