@@ -283,9 +283,7 @@ def cmd_example(args) -> int:
 
 
 def cmd_build_fmu(args) -> int:
-    from harness.build import run
-
-    return run(args)
+    return build.run(args)
 
 
 def _add_sweep_parsers(sub) -> None:
