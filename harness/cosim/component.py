@@ -23,10 +23,9 @@ def locate(name: str, fmu_path) -> Path:
     """``fmu_path`` as given if it is a file or a path with folders; a bare file name that is not in the current
     folder is looked up in :mod:`harness.paths`' order. :class:`CouplingError` naming ``name`` if not found."""
     path = Path(fmu_path)
-    if path.is_file():
-        return path
+    given = path if path.is_file() or len(path.parts) > 1 else None  # a bare name not here: the lookup order
     try:
-        return find_fmu(None if len(path.parts) == 1 else path, name=path.name)
+        return find_fmu(given, name=path.name)
     except FmuNotFoundError as err:
         raise CouplingError(f"{name}: {err}") from None
 
